@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# The hash-pinned lock of the whole dependency set (CPU, Python 3.11); `make lock` refreshes both.
+LOCK   ?= locks/cpu-py311.txt
+UV     ?= uv
 
 PRESET ?= $(shell nvidia-smi -L >/dev/null 2>&1 && echo gpu || echo cpu)
 STEPS  ?=
@@ -10,15 +13,24 @@ RUN_DIR ?= runs/$(PRESET)
 CKPT   ?= $(RUN_DIR)
 TRIALS ?= 50
 
-.PHONY: setup train eval test lint bench sweep mjcf clean
+.PHONY: setup lock train eval test lint bench sweep mjcf clean
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[dev]"
+	$(PY) -m pip install -q --require-hashes --no-deps -r $(LOCK)
+	$(PY) -m pip install -q --no-deps -e .
+	$(PY) -m pip check
 	touch $(STAMP)
+
+# Re-resolve both locks from pyproject.toml's ranges (needs uv: `pip install uv`). The GPU lock is
+# for the offline CUDA host (Python 3.12, jax 0.11.2 preinstalled); tools/fetch_gpu_wheels.sh reads it.
+lock:
+	$(UV) pip compile pyproject.toml --extra dev --python-version 3.11 \
+	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header -o locks/cpu-py311.txt
+	$(UV) pip compile pyproject.toml --python-version 3.12 --python-platform x86_64-manylinux_2_28 \
+	  --generate-hashes --no-header -c locks/gpu-constraints.txt -o locks/gpu-py312.txt
 
 train: $(STAMP)
 	$(PY) -m quadjax.train --preset $(PRESET) --run-dir $(RUN_DIR) $(if $(STEPS),--total-steps $(STEPS)) $(ARGS)
