@@ -15,6 +15,7 @@ import dataclasses
 import functools
 import inspect
 import json
+import math
 import textwrap
 import types
 import typing
@@ -109,6 +110,28 @@ class RunConfig:
 def paper() -> RunConfig:
     """The paper's protocol: 25 envs, 1 M steps, minibatch 64, Adam 3e-4, 48-200-100 networks."""
     return RunConfig(ppo=PPOConfig(), loop=LoopConfig(checkpoint_every=25, log_every=10))
+
+
+def walker_env(env: EnvConfig | None = None) -> EnvConfig:
+    """The env options of the ``cpu`` and ``gpu`` presets beyond the paper (docs/gait.md chose
+    them by ablation; each is a deviation in docs/paper.md): a 1.2 m/s target speed, heading,
+    lateral, vertical-velocity, roll/pitch and action-rate penalties, a fall penalty, projected
+    gravity, the previous action and foot contacts in the observation, up to one control step of
+    action latency and 0.5 m/s pushes every 4 s in training."""
+    env = env or EnvConfig()
+    rew = dataclasses.replace(
+        env.reward, velocity_target=1.2, heading_weight=1.0, lateral_velocity_weight=0.5,
+        vertical_velocity_weight=1.0, orientation_weight=1.0, action_rate_weight=0.01,
+        termination_penalty=5.0,
+    )  # fmt: skip
+    return dataclasses.replace(
+        env, reward=rew, obs_extras=("projected_gravity", "last_action", "foot_contacts"),
+        action_latency_max=1, push_velocity=0.5, push_interval_s=4.0,
+    )  # fmt: skip
+
+
+WALKER_STD = {"init_log_std": math.log(0.5), "std_min": 0.05, "std_max": 0.6}
+"""Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.5, stays in [0.05, 0.6]."""
 
 
 def cpu() -> RunConfig:
@@ -287,7 +310,11 @@ def _argparse_kwargs(leaf: Leaf) -> dict[str, Any]:
         kwargs["action"] = argparse.BooleanOptionalAction
     elif origin is tuple:
         kwargs["nargs"] = "+" if args[-1] is Ellipsis else len(args)
-        kwargs["metavar"] = args[0].__name__.upper()
+        item = args[0]
+        if typing.get_origin(item) is Literal:
+            kwargs["metavar"] = "{" + ",".join(map(str, typing.get_args(item))) + "}"
+        else:
+            kwargs["metavar"] = item.__name__.upper()
     elif origin is Literal:
         kwargs["metavar"] = "{" + ",".join(map(str, args)) + "}"
     elif origin in (typing.Union, types.UnionType):

@@ -60,3 +60,32 @@ def test_ppo_loss_combines_terms_and_starts_at_ratio_one():
     np.testing.assert_allclose(m.value_loss, want_v, rtol=1e-6)
     np.testing.assert_allclose(total, m.policy_loss + 0.7 * m.value_loss - 0.01 * m.entropy,
                                rtol=1e-6)  # fmt: skip
+
+
+def test_bounded_sigma_starts_at_init_and_stays_in_bounds():
+    config = PPOConfig(init_log_std=math.log(0.5), std_min=0.05, std_max=0.6)
+    networks = make_networks(4, 3, config)
+    params = networks.init(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(jnp.exp(networks.log_std(params)), 0.5, rtol=1e-5)
+    for theta in (-100.0, 100.0):
+        sigma = jnp.exp(networks.log_std(params.replace(log_std=jnp.full(3, theta))))
+        assert 0.05 - 1e-6 <= float(sigma.min()) and float(sigma.max()) <= 0.6 + 1e-6
+    # The entropy bonus alone cannot push sigma past std_max: its gradient vanishes there.
+    ent = lambda th: gaussian_entropy(networks.log_std(params.replace(log_std=th)))
+    assert float(jnp.abs(jax.grad(ent)(jnp.full(3, 30.0))).max()) < 1e-6
+    assert float(jax.grad(ent)(jnp.zeros(3)).min()) > 0
+
+
+def test_unbounded_sigma_is_exp_log_std():
+    networks = make_networks(4, 3, PPOConfig(init_log_std=0.3))
+    params = networks.init(jax.random.PRNGKey(0))
+    np.testing.assert_allclose(networks.log_std(params), 0.3)
+
+
+def test_bounded_sigma_config_is_validated():
+    import pytest
+
+    for bad in ({"std_min": 0.1}, {"std_max": 0.6, "init_log_std": 0.0},
+                {"std_max": 0.6, "std_min": 0.7, "init_log_std": -1.0}):  # fmt: skip
+        with pytest.raises(ValueError):
+            PPOConfig(**bad).validate()

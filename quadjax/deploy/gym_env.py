@@ -126,20 +126,25 @@ class SpotGymEnv(gymnasium.Env):
         self._renderer: mujoco.Renderer | None = None
         self._nominal = copy.deepcopy(self.model)  # unrandomized values for apply_mujoco
         self.observation_space = gymnasium.spaces.Box(
-            -np.inf, np.inf, (obs_lib.OBS_SIZE,), np.float32
+            -np.inf, np.inf, (self.sim.observation_size,), np.float32
         )
         self.action_space = gymnasium.spaces.Box(-1.0, 1.0, (SpotEnv.action_size,), np.float32)
         self._to_ctrl = jax.jit(self.sim.action_to_ctrl)
         self._evaluate = jax.jit(self._evaluate_fn)
         self.params = randomize_lib.nominal_params(self.targets)
         self._step_count = 0
+        self._last_action = np.zeros(SpotEnv.action_size, np.float32)
 
     # ---------------------------------------------------------------- pure pieces (jitted)
 
-    def _evaluate_fn(self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com):
-        """Observation, reward, metrics and fall flag of the current ``MjData`` arrays."""
+    def _evaluate_fn(
+        self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com, last_action
+    ):
+        """Observation (with the config's extras), reward, metrics and fall flag of the current
+        ``MjData`` arrays; ``last_action`` [12] is the policy's previous action."""
         idx = self.index
         obs = obs_lib.observation_from_arrays(qpos, qvel, actuator_force, sensordata, idx)
+        obs = self.sim._with_extras(obs, sensordata, last_action)
         rew, metrics = reward.compute_reward(
             com_height=com_height,
             nominal_com_height=nominal_com,
@@ -154,7 +159,7 @@ class SpotGymEnv(gymnasium.Env):
         d, idx = self.data, self.index
         obs, rew, metrics, fallen = self._evaluate(
             d.qpos, d.qvel, d.actuator_force, d.sensordata,
-            d.subtree_com[idx.base_body_id, 2], self.params.com_height,
+            d.subtree_com[idx.base_body_id, 2], self.params.com_height, self._last_action,
         )  # fmt: skip
         obs = np.array(obs, np.float32)  # a writable copy
         rand = self.config.randomize
@@ -214,6 +219,7 @@ class SpotGymEnv(gymnasium.Env):
         d.ctrl[idx.actuator_ids] = idx.home_ctrl
         mujoco.mj_forward(self.model, d)
         self._step_count = 0
+        self._last_action = np.zeros(SpotEnv.action_size, np.float32)
         obs, _, _, _ = self._read()
         info = self._info()
         info["ground_friction"] = float(self.params.ground_friction)
@@ -223,7 +229,9 @@ class SpotGymEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control step of ``ctrl_dt`` (``n_substeps`` physics steps)."""
         d, idx = self.data, self.index
-        d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(np.asarray(action, np.float32)))
+        action = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
+        d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(action))
+        self._last_action = action
         warnings_before = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         t0 = self._step_count * self.config.ctrl_dt
         for k in range(self.config.n_substeps):

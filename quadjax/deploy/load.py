@@ -46,15 +46,17 @@ class PolicyBundle:
     env_steps: int | None = None
 
 
-def obs_layout_json() -> list[list[Any]]:
-    """The observation layout as ``[[name, size], ...]`` (stored in exports, checked on load)."""
-    return [[f.name, f.size] for f in obs_lib.OBS_LAYOUT]
+def obs_layout_json(extras: tuple[str, ...] = ()) -> list[list[Any]]:
+    """The observation layout with ``extras`` (``EnvConfig.ordered_obs_extras``) as ``[[name,
+    size], ...]`` (stored in exports, checked on load)."""
+    fields = (*obs_lib.OBS_LAYOUT, *(f for f in obs_lib.EXTRA_LAYOUT if f.name in extras))
+    return [[f.name, f.size] for f in fields]
 
 
 def _check_compatible(config: RunConfig, obs_dim: int, action_dim: int, where: str) -> None:
     if config.task != "spot":
         raise LoadError(f"{where} was trained on task {config.task!r}, not the Spot env")
-    want = (obs_lib.OBS_SIZE, len(spot_model.JOINT_NAMES))
+    want = (obs_lib.observation_size(config.env.ordered_obs_extras), len(spot_model.JOINT_NAMES))
     if (obs_dim, action_dim) != want:
         raise LoadError(f"{where} maps {obs_dim} obs -> {action_dim} actions; Spot needs {want}")
 
@@ -80,7 +82,7 @@ def policy_from_checkpoint(path: Path | str, seed_index: int = 0) -> PolicyBundl
         "env_steps": meta.get("env_steps"),
         "seed_index": seed_index,
         "source": str(step_dir),
-        "obs_layout": obs_layout_json(),
+        "obs_layout": obs_layout_json(config.env.ordered_obs_extras),
         "joint_names": list(spot_model.JOINT_NAMES),
         "action_mapping": {
             "mode": config.env.action_mode,
@@ -110,7 +112,7 @@ def policy_from_npz(path: Path | str) -> PolicyBundle:
     except (ConfigError, KeyError, TypeError) as err:
         raise LoadError(f"{path}: stored config is incompatible with this code: {err}") from None
     _check_compatible(config, policy.obs_dim, policy.action_dim, str(path))
-    if meta.get("obs_layout") != obs_layout_json():
+    if meta.get("obs_layout") != obs_layout_json(config.env.ordered_obs_extras):
         raise LoadError(f"{path}: observation layout differs from this code's")
     return PolicyBundle(policy, config, str(path), meta.get("iteration"), meta.get("env_steps"))
 

@@ -12,6 +12,10 @@ from typing import Literal
 
 CogPenalty = Literal["exp", "quadratic"]
 TorqueTerm = Literal["normalized", "literal"]
+VelocityKernel = Literal["cap", "exp"]
+ObsExtra = Literal["projected_gravity", "last_action", "foot_contacts"]
+OBS_EXTRAS: tuple[str, ...] = ("projected_gravity", "last_action", "foot_contacts")
+"""Optional observation fields, appended after the paper's 48 in this order."""
 ActionMode = Literal["residual", "paper"]
 ResetMode = Literal["fresh", "cached"]
 
@@ -31,11 +35,39 @@ class RewardConfig:
     torque_term: TorqueTerm = "normalized"
     """``normalized``: Σ|τ| / Σ τ_max ∈ [0, 1]; ``literal``: Σ|τ| in N·m (the paper's words)."""
 
+    # Shaping beyond the paper (docs/paper.md, deviations); the defaults leave the paper's reward.
+    velocity_target: float = 0.0
+    """0: the velocity term is v itself (the paper); > 0: a target speed, m/s, shaped by
+    ``velocity_kernel``."""
+    velocity_kernel: VelocityKernel = "cap"
+    """With a target v*: ``cap``: min(v, v*); ``exp``: v* · exp(−(v − v*)² / (v*/2)²), which
+    peaks at v* like the cap but also pays less for overshooting."""
+    heading_weight: float = 0.0
+    """Penalty weight on the squared heading error yaw², rad² (yaw of the base relative to the
+    world x axis, the direction it faces at reset)."""
+    lateral_velocity_weight: float = 0.0
+    """Penalty weight on the squared world-y base velocity, (m/s)²."""
+    vertical_velocity_weight: float = 0.0
+    """Penalty weight on the squared vertical base velocity, (m/s)² (bouncing)."""
+    orientation_weight: float = 0.0
+    """Penalty weight on roll and pitch: |g_xy|² of the gravity direction in the base frame."""
+    action_rate_weight: float = 0.0
+    """Penalty weight on Σ (a_t − a_{t−1})² over the 12 actions (a in [−1, 1])."""
+    termination_penalty: float = 0.0
+    """Subtracted once on the step that ends in a fall."""
+
     def __post_init__(self) -> None:
         if self.cog_penalty not in ("exp", "quadratic"):
             raise ValueError(f"cog_penalty must be 'exp' or 'quadratic', got {self.cog_penalty!r}")
         if self.torque_term not in ("normalized", "literal"):
             raise ValueError(f"torque_term must be 'normalized' or 'literal': {self.torque_term!r}")
+        if self.velocity_kernel not in ("cap", "exp"):
+            raise ValueError(f"velocity_kernel must be 'cap' or 'exp': {self.velocity_kernel!r}")
+        if self.velocity_target < 0:
+            raise ValueError(f"velocity_target must be >= 0 (0: off), got {self.velocity_target}")
+        for name in SHAPING_WEIGHTS:
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} is a penalty weight and must be >= 0")
 
     @property
     def weights(self) -> dict[str, float]:
@@ -45,6 +77,23 @@ class RewardConfig:
             "velocity": self.velocity_weight,
             "torque": -self.torque_weight,
         }
+
+    @property
+    def shaping_weights(self) -> dict[str, float]:
+        """Signed weights of the enabled shaping penalties (term name → −weight), maybe empty."""
+        pairs = ((term, getattr(self, name)) for name, term in SHAPING_WEIGHTS.items())
+        return {term: -weight for term, weight in pairs if weight}
+
+
+SHAPING_WEIGHTS: dict[str, str] = {
+    "heading_weight": "heading",
+    "lateral_velocity_weight": "lateral_velocity",
+    "vertical_velocity_weight": "vertical_velocity",
+    "orientation_weight": "orientation",
+    "action_rate_weight": "action_rate",
+    "termination_penalty": "termination",
+}
+"""``RewardConfig`` weight field → shaping term name (logged as ``reward/<term>``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,6 +150,17 @@ class EnvConfig:
     """``fresh``: an ended episode restarts from a start drawn and forwarded inside that ``step``
     (n + 1 forward passes per step); ``cached``: from the start each env holds, drawn ahead by
     ``SpotEnv.refresh_start`` (the trainer calls it once per rollout), n forward passes per step."""
+    obs_extras: tuple[ObsExtra, ...] = ()
+    """Observation fields beyond the paper's 48 (any of ``projected_gravity`` [3], ``last_action``
+    [12], ``foot_contacts`` [4]); appended in the fixed order of ``OBS_EXTRAS``."""
+    action_latency_max: int = 0
+    """Action latency in training: each episode draws L ~ U{0, …, max} and the PD targets of step
+    t come from the action of step t − L (0: none, the paper)."""
+    push_velocity: float = 0.0
+    """Pushes in training: every ``push_interval_s`` the base gets a horizontal velocity kick of
+    magnitude ~ U[0, push_velocity] m/s in a uniformly random direction (0: none)."""
+    push_interval_s: float = 4.0
+    """Time between training pushes, s."""
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     randomize: RandomizeConfig = dataclasses.field(default_factory=RandomizeConfig)
 
@@ -109,6 +169,14 @@ class EnvConfig:
             raise ValueError(f"action_mode must be 'residual' or 'paper', got {self.action_mode!r}")
         if self.reset_mode not in ("fresh", "cached"):
             raise ValueError(f"reset_mode must be 'fresh' or 'cached', got {self.reset_mode!r}")
+        unknown = [e for e in self.obs_extras if e not in OBS_EXTRAS]
+        if unknown or len(set(self.obs_extras)) != len(self.obs_extras):
+            raise ValueError(f"obs_extras must be distinct names from {OBS_EXTRAS}, got "
+                             f"{self.obs_extras}")  # fmt: skip
+        if self.action_latency_max < 0 or self.push_velocity < 0 or self.push_interval_s <= 0:
+            raise ValueError(
+                "need action_latency_max >= 0, push_velocity >= 0 and push_interval_s > 0"
+            )
         ratio = self.ctrl_dt / self.sim_dt
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(f"ctrl_dt {self.ctrl_dt} is not a multiple of sim_dt {self.sim_dt}")
@@ -117,3 +185,13 @@ class EnvConfig:
     def n_substeps(self) -> int:
         """Physics steps per control step."""
         return round(self.ctrl_dt / self.sim_dt)
+
+    @property
+    def ordered_obs_extras(self) -> tuple[str, ...]:
+        """``obs_extras`` in observation order."""
+        return tuple(e for e in OBS_EXTRAS if e in self.obs_extras)
+
+    @property
+    def push_interval_steps(self) -> int:
+        """Control steps between training pushes."""
+        return max(1, round(self.push_interval_s / self.ctrl_dt))

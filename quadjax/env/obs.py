@@ -13,7 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.model.spot import SpotIndex
+from quadjax.model.spot import LEG_NAMES, SpotIndex
 
 Array = jax.Array | np.ndarray
 
@@ -97,6 +97,46 @@ def observation_from_data(data, index: SpotIndex) -> jax.Array:
     return observation_from_arrays(
         data.qpos, data.qvel, data.actuator_force, data.sensordata, index
     )
+
+
+EXTRA_LAYOUT: tuple[ObsField, ...] = (
+    ObsField("projected_gravity", 3, "1", "gravity direction, base frame, from `orientation`"),
+    ObsField("last_action", 12, "1", "the policy's previous action in [−1, 1] (0 after reset)"),
+    ObsField("foot_contacts", 4, "1", "1 where a foot's touch sensor reads > 0 (fl, fr, hl, hr)"),
+)
+"""Optional fields (``EnvConfig.obs_extras``), appended after the 48 in this order."""
+
+_EXTRA_SIZES = {field.name: field.size for field in EXTRA_LAYOUT}
+
+
+def observation_size(extras: tuple[str, ...] = ()) -> int:
+    """Observation length with the given extras: 48 + their sizes."""
+    return OBS_SIZE + sum(_EXTRA_SIZES[name] for name in extras)
+
+
+def observation_extras(
+    sensordata: Array, last_action: Array, index: SpotIndex, extras: tuple[str, ...]
+) -> jax.Array:
+    """The extras of one environment, concatenated in ``EXTRA_LAYOUT`` order: [k].
+
+    ``sensordata``: [nsensordata]; ``last_action``: [12]; ``extras``: names in layout order
+    (``EnvConfig.ordered_obs_extras``).
+    """
+    from quadjax.env.reward import projected_gravity  # reward imports nothing from here
+
+    sensor = index.sensor_slices
+    parts = []
+    for name in extras:
+        if name == "projected_gravity":
+            parts.append(projected_gravity(sensordata[sensor["orientation"]]))
+        elif name == "last_action":
+            parts.append(jnp.asarray(last_action))
+        elif name == "foot_contacts":
+            touch = jnp.stack([sensordata[sensor[f"{leg}_contact"]][0] for leg in LEG_NAMES])
+            parts.append((touch > 0).astype(jnp.float32))
+        else:
+            raise ValueError(f"unknown observation extra {name!r}")
+    return jnp.concatenate(parts, axis=-1) if parts else jnp.zeros((0,), jnp.float32)
 
 
 def add_gyro_noise(obs: Array, key: jax.Array, std: float) -> jax.Array:

@@ -7,6 +7,10 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
         at reset), so turning away from the course costs reward.
 τ_t:    joint-torque term over the 12 actuator forces: Σ|τ| / Σ τ_max (default) or Σ|τ| in N·m.
 
+Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
+``paper`` preset): heading error, lateral and vertical base velocity, roll/pitch, action rate and a
+termination penalty, and a target speed for the velocity term (``velocity_target``).
+
 Every function takes plain arrays (numpy or JAX, unbatched or with leading batch axes), so the MJX
 env and the plain-MuJoCo evaluation compute the same numbers with the same code.
 """
@@ -17,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax.env.config import CogPenalty, RewardConfig, TorqueTerm
+from quadjax.env.config import CogPenalty, RewardConfig, TorqueTerm, VelocityKernel
 
 Array = jax.Array | np.ndarray
 
@@ -43,9 +47,22 @@ def cog_term(deviation_in: Array, penalty: CogPenalty = "exp") -> jax.Array:
     raise ValueError(f"unknown cog penalty {penalty!r}")
 
 
-def velocity_term(forward_velocity: Array) -> jax.Array:
-    """Velocity term: the forward velocity itself, m/s. [...] → [...]."""
-    return jnp.asarray(forward_velocity)
+def velocity_term(
+    forward_velocity: Array, target: float = 0.0, kernel: VelocityKernel = "cap"
+) -> jax.Array:
+    """Velocity term, m/s. [...] → [...].
+
+    ``target`` 0: the forward velocity itself (the paper). ``target`` v* > 0: ``cap`` min(v, v*);
+    ``exp`` v* · exp(−(v − v*)² / (v*/2)²) (v* at v = v*, ≈ 0.37 v* half a target away).
+    """
+    v = jnp.asarray(forward_velocity)
+    if target <= 0:
+        return v
+    if kernel == "cap":
+        return jnp.minimum(v, target)
+    if kernel == "exp":
+        return target * jnp.exp(-jnp.square((v - target) / (0.5 * target)))
+    raise ValueError(f"unknown velocity kernel {kernel!r}")
 
 
 def torque_term(
@@ -95,10 +112,76 @@ def compute_reward(
       ``forward_velocity`` (m/s), ``torque_term`` (unweighted τ term).
     """
     deviation = cog_deviation_in(com_height, nominal_com_height)
-    velocity = velocity_term(forward_velocity)
+    velocity = velocity_term(forward_velocity, config.velocity_target, config.velocity_kernel)
     torque = torque_term(joint_torque, torque_limits, config.torque_term)
     terms = {"cog": cog_term(deviation, config.cog_penalty), "velocity": velocity, "torque": torque}
     reward, contributions = combine(terms, config.weights)
     metrics = {f"reward/{name}": value for name, value in contributions.items()}
-    metrics.update(cog_dev_in=deviation, forward_velocity=velocity, torque_term=torque)
+    metrics.update(
+        cog_dev_in=deviation, forward_velocity=jnp.asarray(forward_velocity), torque_term=torque
+    )
     return reward, metrics
+
+
+# ---------------------------------------------------------------------------------------- SHAPING
+
+
+def yaw(quat_wxyz: Array) -> jax.Array:
+    """Heading of a body, rad in (−π, π]: its x axis's angle about world z. [..., 4] → [...]."""
+    q = jnp.asarray(quat_wxyz)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def projected_gravity(quat_wxyz: Array) -> jax.Array:
+    """Gravity direction (world −z) in the body frame: [..., 4] → [..., 3]; level: (0, 0, −1)."""
+    q = jnp.asarray(quat_wxyz)
+    q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    # Third row of R(q), negated: R^T (0, 0, -1).
+    return -jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
+
+
+def shaping_terms(
+    base_quat: Array,
+    base_velocity: Array,
+    action: Array,
+    last_action: Array,
+    terminated: Array,
+) -> dict[str, jax.Array]:
+    """Every shaping penalty, unweighted and >= 0.
+
+    Args:
+      base_quat: [..., 4] base orientation (w, x, y, z), world.
+      base_velocity: [..., 3] base linear velocity, world frame, m/s.
+      action: [..., 12] this step's policy action; last_action: [..., 12] the previous one.
+      terminated: [...] 1.0 on a step that ends in a fall.
+    """
+    v = jnp.asarray(base_velocity)
+    gravity = projected_gravity(base_quat)
+    return {
+        "heading": jnp.square(yaw(base_quat)),
+        "lateral_velocity": jnp.square(v[..., 1]),
+        "vertical_velocity": jnp.square(v[..., 2]),
+        "orientation": jnp.sum(jnp.square(gravity[..., :2]), axis=-1),
+        "action_rate": jnp.sum(jnp.square(jnp.asarray(action) - last_action), axis=-1),
+        "termination": jnp.asarray(terminated, jnp.float32),
+    }
+
+
+def shaping_reward(
+    base_quat: Array,
+    base_velocity: Array,
+    action: Array,
+    last_action: Array,
+    terminated: Array,
+    config: RewardConfig,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Σ of the enabled shaping penalties (``config.shaping_weights``; 0 with none) and their
+    weighted contributions as ``reward/<term>``. Arguments as ``shaping_terms``."""
+    weights = config.shaping_weights
+    if not weights:
+        return jnp.zeros(jnp.shape(terminated), jnp.float32), {}
+    terms = shaping_terms(base_quat, base_velocity, action, last_action, terminated)
+    total, contributions = combine({k: terms[k] for k in weights}, weights)
+    return total, {f"reward/{name}": value for name, value in contributions.items()}

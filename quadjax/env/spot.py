@@ -45,9 +45,9 @@ class EnvState:
     data: mjx.Data
     """Physics state (after ``step``: forwarded, so derived fields match ``qpos`` / ``qvel``)."""
     obs: jax.Array
-    """[48] observation to act on next (after any auto-reset)."""
+    """[obs_size] observation to act on next (after any auto-reset); 48 without extras."""
     next_obs: jax.Array
-    """[48] true successor observation of the last transition (before auto-reset)."""
+    """[obs_size] true successor observation of the last transition (before auto-reset)."""
     reward: jax.Array
     """[] reward of the last transition."""
     terminated: jax.Array
@@ -55,13 +55,18 @@ class EnvState:
     truncated: jax.Array
     """[] float 1.0 if the last transition hit the time limit without a fall."""
     metrics: dict[str, jax.Array]
-    """Per-step values of ``METRIC_NAMES``."""
+    """Per-step values of ``SpotEnv.metric_names`` (``METRIC_NAMES`` plus enabled shaping)."""
     step: jax.Array
     """[] int32, control steps since the episode's reset."""
     params: randomize.DomainParams
     """This episode's randomized physics."""
     key: jax.Array
     """PRNG key for this environment's future draws."""
+    action_history: jax.Array
+    """[H, 12] the policy's last H actions, newest first (H = max(1, action_latency_max); zeros
+    after a reset): row 0 is the previous action."""
+    latency: jax.Array
+    """[] int32 this episode's action latency, control steps."""
     start: Start | None = None
     """``reset_mode="cached"``: the start the next episode of this environment begins from."""
 
@@ -78,11 +83,15 @@ class Start(NamedTuple):
 class SpotEnv:
     """Spot on flat ground with the paper's reward; see ``docs/env.md``."""
 
-    observation_size: int = obs_lib.OBS_SIZE
     action_size: int = len(spot_model.JOINT_NAMES)
 
     def __init__(self, config: EnvConfig | None = None, model_path: Path | str | None = None):
         self.config = config or EnvConfig()
+        self.observation_size = obs_lib.observation_size(self.config.ordered_obs_extras)
+        self.metric_names = METRIC_NAMES + tuple(
+            f"reward/{term}" for term in self.config.reward.shaping_weights
+        )
+        self._history_len = max(1, self.config.action_latency_max)
         mj_model = spot_model.load_model(model_path or spot_model.SCENE_XML)
         mj_model.opt.timestep = self.config.sim_dt
         self.mj_model = mj_model
@@ -123,9 +132,28 @@ class SpotEnv:
         tilted = up_z < np.cos(self.config.max_tilt)
         return (height < self.config.min_base_height) | tilted
 
-    def observe(self, data: mjx.Data, key: jax.Array) -> jax.Array:
-        """[48] observation of forwarded ``data``, with training noise if randomization is on."""
-        return self._noisy(obs_lib.observation_from_data(data, self.index), key)
+    def observe(
+        self, data: mjx.Data, key: jax.Array, last_action: jax.Array | None = None
+    ) -> jax.Array:
+        """[obs_size] observation of forwarded ``data`` (``last_action`` [12], zeros if None), with
+        training noise if randomization is on."""
+        if last_action is None:
+            last_action = jnp.zeros((self.action_size,), jnp.float32)
+        base = obs_lib.observation_from_data(data, self.index)
+        return self._noisy(self._with_extras(base, data.sensordata, last_action), key)
+
+    def _with_extras(
+        self, base: jax.Array, sensordata: jax.Array, last_action: jax.Array
+    ) -> jax.Array:
+        extras = self.config.ordered_obs_extras
+        if not extras:
+            return base
+        more = obs_lib.observation_extras(sensordata, last_action, self.index, extras)
+        return jnp.concatenate([base, more])
+
+    def _draw_latency(self, key: jax.Array) -> jax.Array:
+        """[] int32 latency ~ U{0, …, action_latency_max}."""
+        return jax.random.randint(key, (), 0, self.config.action_latency_max + 1, jnp.int32)
 
     def _noisy(self, obs: jax.Array, key: jax.Array) -> jax.Array:
         rand = self.config.randomize
@@ -161,6 +189,10 @@ class SpotEnv:
         key_params, key_pose, key_noise, key_next = jax.random.split(key, 4)
         data, obs, params = self._draw_start(key_params, key_pose, key_noise)
         zero = jnp.zeros((), jnp.float32)
+        latency = jnp.zeros((), jnp.int32)
+        if self.config.action_latency_max:
+            key_next, key_latency = jax.random.split(key_next)
+            latency = self._draw_latency(key_latency)
         state = EnvState(
             data=data,
             obs=obs,
@@ -168,10 +200,12 @@ class SpotEnv:
             reward=zero,
             terminated=zero,
             truncated=zero,
-            metrics={name: zero for name in METRIC_NAMES},
+            metrics={name: zero for name in self.metric_names},
             step=jnp.zeros((), jnp.int32),
             params=params,
             key=key_next,
+            action_history=jnp.zeros((self._history_len, self.action_size), jnp.float32),
+            latency=latency,
         )
         return self.refresh_start(state) if self.config.reset_mode == "cached" else state
 
@@ -212,6 +246,16 @@ class SpotEnv:
         key_obs, key_reset_obs, key_params, key_pose, key_next = keys
         cfg, idx, n = self.config, self.index, self.config.n_substeps
         step_count = state.step + 1
+        # Draws of the options beyond the paper come from key_next, only when they are on, so the
+        # paper's random stream is unchanged.
+        if cfg.action_latency_max or cfg.push_velocity:
+            key_next, key_latency, key_push = jax.random.split(key_next, 3)
+        action = jnp.clip(action, -1.0, 1.0)
+        applied = action
+        if cfg.action_latency_max:  # row L of (this action, previous ones): L steps late
+            queue = jnp.concatenate([action[None], state.action_history])
+            applied = queue[state.latency]
+        history = jnp.concatenate([action[None], state.action_history[:-1]])
 
         def record(data: mjx.Data) -> _Snapshot:
             finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
@@ -228,7 +272,9 @@ class SpotEnv:
                 truncated=truncated,
             )
 
-        data = state.data.replace(ctrl=self.action_to_ctrl(action))
+        data = state.data.replace(ctrl=self.action_to_ctrl(applied))
+        if cfg.push_velocity:
+            data = data.replace(qvel=self._push(data.qvel, state.step, key_push))
         cached = auto_reset and cfg.reset_mode == "cached"
         if auto_reset and not cached:
             fresh_params = randomize.draw(key_params, cfg.randomize, self.targets)
@@ -271,19 +317,35 @@ class SpotEnv:
             torque_limits=self._torque_limits,
             config=cfg.reward,
         )
+        if cfg.reward.shaping_weights:
+            root, dof = idx.root_qpos_adr, idx.root_dof_adr
+            shaping, shaping_metrics = reward.shaping_reward(
+                base_quat=snap.qpos[root + 3 : root + 7],
+                base_velocity=snap.qvel[dof : dof + 3],
+                action=action,
+                last_action=state.action_history[0],
+                terminated=snap.terminated.astype(jnp.float32),
+                config=cfg.reward,
+            )
+            rew = rew + shaping
+            metrics = {**metrics, **shaping_metrics}
         next_obs = obs_lib.observation_from_arrays(
             snap.qpos, snap.qvel, snap.actuator_force, snap.sensordata, idx
         )
+        next_obs = self._with_extras(next_obs, snap.sensordata, action)
         # A diverged simulation ends the episode like a fall, without poisoning the batch.
         rew = jnp.where(snap.finite, rew, 0.0)
         metrics = {name: jnp.where(snap.finite, value, 0.0) for name, value in metrics.items()}
         next_obs = self._noisy(jnp.where(snap.finite, next_obs, 0.0), key_obs)
-        obs = next_obs
+        obs, latency = next_obs, state.latency
         if auto_reset:
             done = snap.terminated | snap.truncated
             first = state.start.obs if cached else self.observe(data, key_reset_obs)
             obs = jnp.where(done, first, next_obs)
             step_count = jnp.where(done, 0, step_count)
+            history = jnp.where(done, 0.0, history)
+            if cfg.action_latency_max:
+                latency = jnp.where(done, self._draw_latency(key_latency), latency)
         return EnvState(
             data=data,
             obs=obs,
@@ -295,8 +357,23 @@ class SpotEnv:
             step=step_count.astype(jnp.int32),
             params=params,
             key=key_next,
+            action_history=history,
+            latency=latency,
             start=state.start,
         )
+
+    def _push(self, qvel: jax.Array, step: jax.Array, key: jax.Array) -> jax.Array:
+        """``qvel`` [nv] with a horizontal base kick ~ U[0, push_velocity] m/s in a random
+        direction when ``step`` (control steps since reset) is a positive multiple of the push
+        interval; unchanged otherwise."""
+        key_dir, key_mag = jax.random.split(key)
+        angle = jax.random.uniform(key_dir, (), minval=0.0, maxval=2.0 * jnp.pi)
+        speed = jax.random.uniform(key_mag, (), maxval=self.config.push_velocity)
+        every = self.config.push_interval_steps
+        on = (step > 0) & (step % every == 0)
+        kick = jnp.where(on, speed, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
+        dof = self.index.root_dof_adr
+        return qvel.at[dof : dof + 2].add(kick)
 
 
 class _Snapshot(NamedTuple):

@@ -65,6 +65,11 @@ class PPOConfig:
     """Hidden-layer activation."""
     init_log_std: float = 0.0
     """Initial log standard deviation of the Gaussian policy."""
+    std_min: float = 0.0
+    """With ``std_max`` > 0: the policy's σ is bounded, σ = std_min + (std_max − std_min) ·
+    sigmoid(θ) per joint, θ learned (the entropy bonus cannot inflate σ past std_max)."""
+    std_max: float = 0.0
+    """Upper bound of σ (0: unbounded σ = exp(log_std), the paper's plain Gaussian)."""
     normalize_observations: bool = True
     """Standardize observations with running mean / variance."""
 
@@ -125,5 +130,14 @@ class PPOConfig:
             raise ValueError(f"unknown activation {self.activation!r}")
         if self.max_grad_norm is not None and self.max_grad_norm <= 0:
             raise ValueError("max_grad_norm must be positive or none")
+        if self.std_max:
+            low, high, init = self.std_min, self.std_max, math.exp(self.init_log_std)
+            if not 0 <= low < init < high:
+                raise ValueError(
+                    f"bounded sigma needs 0 <= std_min < exp(init_log_std) < std_max, got "
+                    f"{low} < {init:.4g} < {high}"
+                )
+        elif self.std_min:
+            raise ValueError("std_min needs std_max > 0 (bounded sigma)")
         if any(w < 1 for w in (*self.actor_hidden, *self.critic_hidden)):
             raise ValueError("hidden layer widths must be >= 1")

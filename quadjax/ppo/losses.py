@@ -87,12 +87,13 @@ def ppo_loss(
     """
     obs = obs_norm.normalize(normalizer, batch.obs)
     mean = networks.mean(params, obs)
-    log_prob = gaussian_log_prob(batch.raw_action, mean, params.log_std)
+    log_std = networks.log_std(params)
+    log_prob = gaussian_log_prob(batch.raw_action, mean, log_std)
     advantage = standardize(batch.advantage) if config.normalize_advantages else batch.advantage
     pi_loss, kl, clip_frac = clipped_policy_loss(
         log_prob, batch.log_prob, advantage, config.clip_eps
     )
     v_loss = value_loss(networks.value(params, obs), batch.target)
-    entropy = gaussian_entropy(params.log_std)
+    entropy = gaussian_entropy(log_std)
     total = pi_loss + config.value_coef * v_loss - config.entropy_coef * entropy
     return total, LossMetrics(total, pi_loss, v_loss, entropy, kl, clip_frac)

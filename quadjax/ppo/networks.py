@@ -2,12 +2,14 @@
 
 Paper network (defaults): actor 48-200-100-12 and critic 48-200-100-1 with tanh hidden layers.
 
-Actions. The actor outputs the mean ``mu`` of a diagonal Gaussian whose log standard deviation is a
-learned, state-independent vector. Training samples the *raw* action ``u ~ N(mu, sigma)`` and keeps
-its log-probability; the env receives ``clip(u, -1, 1)`` (clipping, not squashing, so the
-log-probability stays that of the plain Gaussian, as in PureJaxRL and CleanRL). The deterministic
-policy (eval, export) returns ``clip(mu, -1, 1)``. The env may clip again; it never sees more than
-``[-1, 1]`` from here.
+Actions. The actor outputs the mean ``mu`` of a diagonal Gaussian whose standard deviation is a
+learned, state-independent vector: σ = exp(θ) (the default), or bounded, σ = σ_min + (σ_max −
+σ_min)·sigmoid(θ) (``PPOConfig.std_max`` > 0); θ is stored as ``NetworkParams.log_std`` either way
+and ``PPONetworks.log_std(params)`` gives log σ. Training samples the *raw* action ``u ~ N(mu,
+sigma)`` and keeps its log-probability; the env receives ``clip(u, -1, 1)`` (clipping, not
+squashing, so the log-probability stays that of the plain Gaussian, as in PureJaxRL and CleanRL).
+The deterministic policy (eval, export) returns ``clip(mu, -1, 1)``. The env may clip again; it
+never sees more than ``[-1, 1]`` from here.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class NetworkParams:
 
     Attributes:
       actor: flax params of the mean network ``[obs_dim] -> [action_dim]``.
-      log_std: ``[action_dim]`` log standard deviation of the Gaussian policy.
+      log_std: ``[action_dim]`` θ: log σ of the Gaussian policy, or σ's pre-sigmoid parameter
+        when σ is bounded (``PPONetworks.log_std`` maps it).
       critic: flax params of the value network ``[obs_dim] -> []``.
     """
 
@@ -94,16 +97,30 @@ class PPONetworks:
     actor: MLP
     critic: MLP
     init_log_std: float = 0.0
+    std_min: float = 0.0
+    std_max: float = 0.0
+    """0: σ = exp(θ); > 0: σ = std_min + (std_max − std_min) · sigmoid(θ)."""
 
     def init(self, key: jax.Array) -> NetworkParams:
-        """Fresh parameters; ``key`` is consumed."""
+        """Fresh parameters (σ = exp(init_log_std) either way); ``key`` is consumed."""
         actor_key, critic_key = jax.random.split(key)
         dummy = jnp.zeros((1, self.obs_dim), jnp.float32)
+        theta = self.init_log_std
+        if self.std_max:  # sigmoid(θ) = (σ0 − σmin) / (σmax − σmin)
+            p = (math.exp(self.init_log_std) - self.std_min) / (self.std_max - self.std_min)
+            theta = math.log(p / (1.0 - p))
         return NetworkParams(
             actor=self.actor.init(actor_key, dummy),
-            log_std=jnp.full((self.action_dim,), self.init_log_std, jnp.float32),
+            log_std=jnp.full((self.action_dim,), theta, jnp.float32),
             critic=self.critic.init(critic_key, dummy),
         )
+
+    def log_std(self, params: NetworkParams) -> jax.Array:
+        """``[action_dim]`` log σ of the policy."""
+        if not self.std_max:
+            return params.log_std
+        span = self.std_max - self.std_min
+        return jnp.log(self.std_min + span * jax.nn.sigmoid(params.log_std))
 
     def mean(self, params: NetworkParams, obs: jax.Array) -> jax.Array:
         """``[..., obs_dim]`` normalized obs -> ``[..., action_dim]`` action mean."""
@@ -122,6 +139,8 @@ def make_networks(obs_dim: int, action_dim: int, config: PPOConfig) -> PPONetwor
         actor=MLP(tuple(config.actor_hidden), action_dim, config.activation, out_scale=0.01),
         critic=MLP(tuple(config.critic_hidden), 1, config.activation, out_scale=1.0),
         init_log_std=config.init_log_std,
+        std_min=config.std_min,
+        std_max=config.std_max,
     )
 
 
@@ -140,11 +159,12 @@ def make_policy(
 
     def policy(obs: jax.Array, key: jax.Array | None = None) -> tuple[jax.Array, PolicyExtras]:
         mean = networks.mean(params, obs_norm.normalize(normalizer, obs))
+        log_std = networks.log_std(params)
         if deterministic:
             raw = mean
         else:
-            raw = mean + jnp.exp(params.log_std) * jax.random.normal(key, mean.shape, mean.dtype)
-        extras = PolicyExtras(raw, gaussian_log_prob(raw, mean, params.log_std))
+            raw = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape, mean.dtype)
+        extras = PolicyExtras(raw, gaussian_log_prob(raw, mean, log_std))
         return jnp.clip(raw, -1.0, 1.0), extras
 
     return policy

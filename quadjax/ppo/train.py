@@ -321,7 +321,9 @@ def make_train(
             "explained_var": explained_variance(values, targets),
             "grad_norm": grad_norms.mean(),
             "learning_rate": schedule(state.iteration * K * M),
-            "action_std": jnp.exp(params.log_std).mean(),
+            "action_std": jnp.exp(networks.log_std(params)).mean(),
+            "log_std": networks.log_std(params).mean(),
+            "action_clip_frac": (jnp.abs(traj.raw_action) > 1.0).mean(),
             "finite": (all_finite(losses) & all_finite(params)).astype(jnp.float32),
         }
         return new_state, metrics

@@ -113,7 +113,9 @@ class Programs:
     evaluate: Callable[[Any], dict[str, jax.Array]]
 
 
-NETWORK_FIELDS = ("actor_hidden", "critic_hidden", "activation", "init_log_std")
+NETWORK_FIELDS = (
+    "actor_hidden", "critic_hidden", "activation", "init_log_std", "std_min", "std_max",
+)  # fmt: skip
 """The ``PPOConfig`` fields the evaluation depends on (through the networks)."""
 
 

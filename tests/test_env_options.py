@@ -1,0 +1,92 @@
+"""The MJX env's options beyond the paper: observation extras, action latency, training pushes
+and shaping rewards, on one compiled step of an env that has them all on."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadjax.env import EnvConfig, SpotEnv
+from quadjax.env import obs as obs_lib
+from quadjax.env.config import RewardConfig
+
+EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
+
+
+@pytest.fixture(scope="module")
+def env():
+    reward = RewardConfig(heading_weight=1.0, action_rate_weight=0.1, termination_penalty=2.0)
+    config = EnvConfig(obs_extras=EXTRAS, action_latency_max=1, push_velocity=0.5,
+                       push_interval_s=0.02, reward=reward)  # fmt: skip
+    return SpotEnv(config)
+
+
+@pytest.fixture(scope="module")
+def step(env):
+    return jax.jit(env.step)
+
+
+@pytest.fixture(scope="module")
+def start(env):
+    return jax.jit(env.reset)(jax.random.PRNGKey(3))
+
+
+def test_observation_has_the_extras_in_order(env, start):
+    assert env.observation_size == 48 + 3 + 12 + 4 == obs_lib.observation_size(EXTRAS)
+    assert start.obs.shape == (env.observation_size,)
+    gravity, last, feet = start.obs[48:51], start.obs[51:63], start.obs[63:67]
+    np.testing.assert_allclose(gravity, [0.0, 0.0, -1.0], atol=0.05)  # standing level
+    np.testing.assert_array_equal(last, 0.0)  # no action yet
+    np.testing.assert_array_equal(feet, 1.0)  # all four feet on the ground at home
+    assert set(start.metrics) == set(env.metric_names)
+    assert {"reward/heading", "reward/action_rate", "reward/termination"} <= set(env.metric_names)
+
+
+def test_one_step_of_latency_applies_the_previous_action(env, step, start):
+    a1, a2 = jnp.full(12, 0.5), jnp.full(12, -0.5)
+    state = start.replace(latency=jnp.ones((), jnp.int32))
+    s1 = step(state, a1)
+    # Step 1 applies the action before a1 (none: zeros -> home targets), step 2 applies a1.
+    np.testing.assert_allclose(s1.data.ctrl, env.action_to_ctrl(jnp.zeros(12)), atol=1e-6)
+    s2 = step(s1, a2)
+    np.testing.assert_allclose(s2.data.ctrl, env.action_to_ctrl(a1), atol=1e-6)
+    # The observation shows the policy's own last action, not the delayed one.
+    np.testing.assert_allclose(s2.obs[51:63], a2, atol=1e-6)
+    np.testing.assert_allclose(s2.action_history[0], a2, atol=1e-6)
+
+
+def test_zero_latency_applies_the_action_now(env, step, start):
+    a1 = jnp.full(12, 0.5)
+    s1 = step(start.replace(latency=jnp.zeros((), jnp.int32)), a1)
+    np.testing.assert_allclose(s1.data.ctrl, env.action_to_ctrl(a1), atol=1e-6)
+
+
+def test_pushes_kick_the_base_horizontally(env):
+    qvel = jnp.zeros(env.mj_model.nv)
+    dof = env.index.root_dof_adr
+    kicked = [env._push(qvel, jnp.asarray(1), jax.random.PRNGKey(k)) for k in range(20)]
+    speeds = [float(jnp.linalg.norm(q[dof : dof + 2])) for q in kicked]
+    assert 0 < max(speeds) <= 0.5 + 1e-6 and len(set(speeds)) > 1
+    for q in kicked:  # only the base's horizontal velocity changes
+        np.testing.assert_array_equal(q[dof + 2 :], 0.0)
+    directions = np.array([np.arctan2(q[dof + 1], q[dof]) for q in kicked])
+    assert (directions > 0).any() and (directions < 0).any()  # from any direction
+    np.testing.assert_array_equal(env._push(qvel, jnp.asarray(0), jax.random.PRNGKey(0)), 0.0)
+
+
+def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
+    s1 = step(start, jnp.full(12, 0.5))
+    m = {k: float(v) for k, v in s1.metrics.items()}
+    assert m["reward/action_rate"] == pytest.approx(-0.1 * 12 * 0.25, rel=1e-4)
+    assert m["reward/heading"] <= 0.0 and m["reward/termination"] == 0.0
+    paper = m["reward/cog"] + m["reward/velocity"] + m["reward/torque"]
+    shaping = m["reward/heading"] + m["reward/action_rate"] + m["reward/termination"]
+    assert float(s1.reward) == pytest.approx(paper + shaping, rel=1e-5, abs=1e-6)
+
+
+def test_a_new_episode_forgets_the_actions(env, step, start):
+    ended = start.replace(step=jnp.asarray(env.config.episode_length - 1, jnp.int32))
+    s1 = step(ended, jnp.full(12, 0.5))
+    assert float(s1.truncated) == 1.0
+    np.testing.assert_array_equal(s1.action_history, 0.0)
+    np.testing.assert_array_equal(s1.obs[51:63], 0.0)
