@@ -137,17 +137,22 @@ WALKER_STD = {"init_log_std": math.log(0.5), "std_min": 0.05, "std_max": 0.6}
 def cpu() -> RunConfig:
     """Sized for ``make train`` on a 2-core CPU in at most 20 minutes: the paper's 1 M steps at 64
     envs (measured on an idle 2-core machine: about 1.04 k env-steps/s on XLA:CPU's one thread,
-    17 min 50 s for the whole ``make train`` of a fresh clone; docs/results/cpu_preset)."""
+    17 min 50 s for the whole ``make train`` of a fresh clone; docs/results/cpu_preset), with the
+    walker options (``walker_env``, ``WALKER_STD``)."""
     ppo = PPOConfig(num_envs=64, unroll_length=64, total_steps=1_000_000, num_epochs=4,
-                    minibatch_size=1024, iterations_per_call=5)  # fmt: skip
-    return RunConfig(ppo=ppo, loop=LoopConfig(checkpoint_every=50, log_every=10))
+                    minibatch_size=1024, iterations_per_call=5, **WALKER_STD)  # fmt: skip
+    return RunConfig(env=walker_env(), ppo=ppo,
+                     loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
 def gpu() -> RunConfig:
-    """Thousands of envs on one accelerator: 4096 envs x 20 steps, 32 minibatches, 4 epochs."""
-    ppo = PPOConfig(num_envs=4096, unroll_length=20, total_steps=50_000_000, num_epochs=4,
-                    minibatch_size=2560, max_grad_norm=1.0, iterations_per_call=1)  # fmt: skip
-    return RunConfig(ppo=ppo, loop=LoopConfig(checkpoint_every=50, log_every=10))
+    """Thousands of envs on one accelerator: 4096 envs x 20 steps, 32 minibatches, 4 epochs, 20 M
+    steps, with the walker options (``walker_env``, ``WALKER_STD``)."""
+    ppo = PPOConfig(num_envs=4096, unroll_length=20, total_steps=20_000_000, num_epochs=4,
+                    minibatch_size=2560, max_grad_norm=1.0, iterations_per_call=1,
+                    **WALKER_STD)  # fmt: skip
+    return RunConfig(env=walker_env(), ppo=ppo,
+                     loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
 def smoke() -> RunConfig:
