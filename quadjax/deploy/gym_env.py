@@ -11,8 +11,11 @@ the start of the last substep.
 Defaults are those of deployment: nominal physics, no sensor noise. ``randomize=True`` draws the
 Table 2 physics at every reset with ``quadjax.env.randomize.draw`` and adds the training gyro noise;
 ``reset(options={"params": DomainParams})`` fixes the physics instead (see ``fixed_params``).
-``push`` adds lateral shoves to the base. ``render()`` returns an RGB frame from the ``track``
-camera (headless machines: ``MUJOCO_GL=egl``).
+Robustness options, each on its own: ``push`` (horizontal shoves of the base), ``latency_steps``
+(actions applied N control steps late, ``quadjax.deploy.action_delay``), ``motor_strength``
+(actuator gains and force limits × S) and ``obs_noise`` (Gaussian noise on the observation); see
+``quadjax.deploy.perturb``. ``render()`` returns an RGB frame from the ``track`` camera (headless
+machines: ``MUJOCO_GL=egl``).
 """
 
 from __future__ import annotations
@@ -28,38 +31,16 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
+from quadjax.deploy import action_delay
+from quadjax.deploy.perturb import ObsNoise, PushConfig, obs_noise_std, scale_motors
 from quadjax.env import obs as obs_lib
 from quadjax.env import randomize as randomize_lib
 from quadjax.env import reward
 from quadjax.env.config import EnvConfig
 from quadjax.env.spot import SpotEnv
+from quadjax.model import spot as spot_model
 
-
-@dataclasses.dataclass(frozen=True)
-class PushConfig:
-    """Lateral shoves: a world-y force on the base for ``duration_s``, every ``interval_s``.
-
-    Successive pushes alternate in sign (+y first). The impulse of one push is
-    ``force_n · duration_s`` N·s (Spot weighs 31.6 kg: 20 N·s ≈ 0.63 m/s).
-    """
-
-    force_n: float = 100.0
-    """Force magnitude, N (0: no pushes)."""
-    duration_s: float = 0.2
-    """Length of one push, s."""
-    interval_s: float = 2.5
-    """Time between push starts, s."""
-    start_s: float = 2.5
-    """Time of the first push after reset, s (after the eval's 2 s settle)."""
-
-    def force_at(self, t: float) -> float:
-        """Signed world-y force at episode time ``t`` (s), N."""
-        if self.force_n == 0.0 or t < self.start_s:
-            return 0.0
-        k, phase = divmod(t - self.start_s, self.interval_s)
-        if phase >= self.duration_s:
-            return 0.0
-        return self.force_n if int(k) % 2 == 0 else -self.force_n
+__all__ = ["PushConfig", "SpotGymEnv", "fixed_params"]
 
 
 def fixed_params(
@@ -86,8 +67,13 @@ class SpotGymEnv(gymnasium.Env):
 
     ``step`` returns ``info`` with every per-step metric of the MJX env (``reward/<term>``,
     ``cog_dev_in``, ``forward_velocity``, ``torque_term``) and ``com_height_m`` (whole-body COM
-    z, m), ``base_pos_m`` ([3] base origin, world), ``abs_torque_nm`` ([12] |actuator force|),
-    ``push_n`` (lateral force applied during the step's last substep, N) and ``time_s``.
+    z, m), ``base_pos_m`` ([3] base origin, world), ``base_quat`` ([4] base orientation, wxyz),
+    ``base_vel_m_s`` ([3] base origin velocity, world), ``abs_torque_nm`` ([12] |actuator
+    force|), ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed
+    of each foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the
+    step's last substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the
+    action that drove this step, after the latency queue) and ``time_s``. Feet are in
+    ``LEG_NAMES`` order.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -99,6 +85,9 @@ class SpotGymEnv(gymnasium.Env):
         model_path: Path | str | None = None,
         randomize: bool = False,
         push: PushConfig | None = None,
+        latency_steps: int = 0,
+        motor_strength: float = 1.0,
+        obs_noise: ObsNoise = 0.0,
         episode_steps: int | None = None,
         reset_noise: bool = True,
         render_mode: str | None = None,
@@ -119,6 +108,8 @@ class SpotGymEnv(gymnasium.Env):
         self.data = mujoco.MjData(self.model)
         self.index, self.targets = self.sim.index, self.sim.targets
         self.push = push
+        self.latency_steps = latency_steps
+        """Control steps between an action's choice and its use (read at every reset)."""
         self.episode_steps = config.episode_length if episode_steps is None else episode_steps
         self.reset_noise = reset_noise
         self.render_mode, self.width, self.height, self.camera = render_mode, width, height, camera
@@ -133,6 +124,36 @@ class SpotGymEnv(gymnasium.Env):
         self._evaluate = jax.jit(self._evaluate_fn)
         self.params = randomize_lib.nominal_params(self.targets)
         self._step_count = 0
+        self.obs_noise = obs_noise
+        self.motor_strength = motor_strength
+        # The action whose targets are the home pose: what the latency queue holds at reset.
+        self.home_action = np.zeros(SpotEnv.action_size, np.float32)
+        if config.action_mode == "paper":
+            self.home_action = np.clip(self.index.home_ctrl / np.pi, -1, 1).astype(np.float32)
+        self._queue = action_delay.initial_queue(latency_steps, self.home_action)
+        self._push_angles = np.zeros(0)
+        self._foot_radius = self.model.geom_size[self.index.foot_geom_ids, 0].copy()
+
+    @property
+    def motor_strength(self) -> float:
+        """Actuator gains and force limits relative to nominal (``perturb.scale_motors``)."""
+        return self._motor_strength
+
+    @motor_strength.setter
+    def motor_strength(self, strength: float) -> None:
+        scale_motors(self.model, self._nominal, self.index.actuator_ids, strength)
+        self._motor_strength = float(strength)
+
+    @property
+    def obs_noise(self) -> ObsNoise:
+        """σ of the Gaussian noise added to every observation (``perturb.ObsNoise``)."""
+        return self._obs_noise
+
+    @obs_noise.setter
+    def obs_noise(self, spec: ObsNoise) -> None:
+        size = self.observation_space.shape[0]
+        self._obs_noise_std = obs_noise_std(spec, obs_lib.OBS_SLICES, size)
+        self._obs_noise = spec
 
     # ---------------------------------------------------------------- pure pieces (jitted)
 
@@ -161,6 +182,9 @@ class SpotGymEnv(gymnasium.Env):
         if rand.enabled and rand.gyro_noise_std > 0:
             gyro = obs_lib.OBS_SLICES["gyro"]
             obs[gyro] += rand.gyro_noise_std * self.np_random.standard_normal(3).astype(np.float32)
+        if self._obs_noise_std is not None:
+            noise = self.np_random.standard_normal(obs.shape).astype(np.float32)
+            obs += self._obs_noise_std * noise
         return obs, float(rew), {k: float(v) for k, v in metrics.items()}, bool(fallen)
 
     def _apply_params(self, params: randomize_lib.DomainParams) -> None:
@@ -168,15 +192,36 @@ class SpotGymEnv(gymnasium.Env):
         refresh ``body_subtreemass``, which plain MuJoCo's COM depends on)."""
         randomize_lib.apply_mujoco(self.model, self._nominal, params, self.targets)
 
+    def _foot_speeds(self) -> np.ndarray:
+        """[4] horizontal speed of the lowest point of each foot sphere (fixed to the shank), m/s.
+
+        v = v_centre + ω × (−r ẑ): zero for a foot rolling without slip, the sliding speed
+        otherwise. Velocities from the last forward pass, as the touch sensors.
+        """
+        vel = np.zeros(6)
+        out = np.zeros(len(self.index.foot_geom_ids))
+        for i, geom in enumerate(self.index.foot_geom_ids):
+            mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_GEOM, geom, vel, 0)
+            r = self._foot_radius[i]  # vel = [ω (3), v (3)], world frame
+            out[i] = np.hypot(vel[3] - r * vel[1], vel[4] + r * vel[0])
+        return out
+
     def _info(self) -> dict[str, Any]:
         d, idx = self.data, self.index
+        root, dof, sensor = idx.root_qpos_adr, idx.root_dof_adr, idx.sensor_slices
         return {
             "com_height_m": float(d.subtree_com[idx.base_body_id, 2]),
-            "base_pos_m": d.qpos[idx.root_qpos_adr : idx.root_qpos_adr + 3].copy(),
+            "base_pos_m": d.qpos[root : root + 3].copy(),
+            "base_quat": d.qpos[root + 3 : root + 7].copy(),
+            "base_vel_m_s": d.qvel[dof : dof + 3].copy(),
             "abs_torque_nm": np.abs(d.actuator_force[idx.actuator_ids]),
+            "foot_force_n": np.array([d.sensordata[sensor[f"{leg}_contact"]][0]
+                                      for leg in spot_model.LEG_NAMES]),
+            "foot_speed_m_s": self._foot_speeds(),
             "push_n": float(d.xfrc_applied[idx.base_body_id, 1]),
+            "push_xy_n": d.xfrc_applied[idx.base_body_id, :2].copy(),
             "time_s": float(d.time),
-        }
+        }  # fmt: skip
 
     # ---------------------------------------------------------------- Gymnasium API
 
@@ -214,8 +259,13 @@ class SpotGymEnv(gymnasium.Env):
         d.ctrl[idx.actuator_ids] = idx.home_ctrl
         mujoco.mj_forward(self.model, d)
         self._step_count = 0
+        self._queue = action_delay.initial_queue(self.latency_steps, self.home_action)
         obs, _, _, _ = self._read()
+        if self.push is not None:  # after the state and observation draws, which it leaves alone
+            seconds = self.episode_steps * cfg.ctrl_dt
+            self._push_angles = self.push.draw_angles(self.np_random, seconds)
         info = self._info()
+        info["action_applied"] = self.home_action.copy()
         info["ground_friction"] = float(self.params.ground_friction)
         info["nominal_com_height_m"] = float(self.params.com_height)
         return obs, info
@@ -223,12 +273,14 @@ class SpotGymEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control step of ``ctrl_dt`` (``n_substeps`` physics steps)."""
         d, idx = self.data, self.index
-        d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(np.asarray(action, np.float32)))
+        applied, self._queue = action_delay.delay(self._queue, np.asarray(action, np.float32))
+        d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(applied))
         warnings_before = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         t0 = self._step_count * self.config.ctrl_dt
         for k in range(self.config.n_substeps):
-            force = self.push.force_at(t0 + k * self.config.sim_dt) if self.push else 0.0
-            d.xfrc_applied[idx.base_body_id, 1] = force
+            t = t0 + k * self.config.sim_dt
+            force = self.push.force_at(t, self._push_angles) if self.push else (0.0, 0.0)
+            d.xfrc_applied[idx.base_body_id, :2] = force
             mujoco.mj_step(self.model, d)
         self._step_count += 1
         # MuJoCo resets the data itself when accelerations blow up; count that as a fall, as the
@@ -241,7 +293,7 @@ class SpotGymEnv(gymnasium.Env):
             metrics = dict.fromkeys(metrics, 0.0)
         terminated = fallen or diverged
         truncated = self._step_count >= self.episode_steps and not terminated
-        info = {**metrics, **self._info(), "diverged": diverged}
+        info = {**metrics, **self._info(), "action_applied": applied, "diverged": diverged}
         return obs, rew, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
