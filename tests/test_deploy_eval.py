@@ -49,7 +49,9 @@ def test_episode_metrics_by_hand():
     for k, h in enumerate(heights):
         info = {"com_height_m": h, "cog_dev_in": abs(h - nominal) / INCH,
                 "forward_velocity": 0.1 * k, "abs_torque_nm": np.full(12, float(k)),
-                "base_pos_m": np.array([0.2 * (k + 1), 0.0, 0.4])}  # fmt: skip
+                "base_pos_m": np.array([0.2 * (k + 1), 0.0, 0.4]),
+                "base_quat": np.array([1.0, 0.0, 0.0, 0.0]), "base_vel_m_s": np.zeros(3),
+                "foot_force_n": np.zeros(4), "foot_speed_m_s": np.zeros(4)}  # fmt: skip
         trace.add(reward=float(k), info=info)
     m = ev.episode_metrics(trace, start_x_m=0.05, fell=True, ctrl_dt=dt, settle_s=2.0)
     settled = np.array([0.42, 0.40])  # t = 2.5, 3.0
@@ -83,6 +85,17 @@ def test_summary_counts_falls_and_skips_missing():
     assert s["cog_osc_in"] == 0.4 and s["cog_std_in"] == 0.1 and s["reward_mean"] == 0.3
     assert ev.summarize(eps[:1])["cog_osc_in"] is None
     assert set(s) == set(ev.SUMMARY_KEYS)
+    # The fallen episodes' CoG figures are reported apart, never mixed into the walkers'.
+    assert s["cog_osc_in_fallen"] == 9.0 and s["cog_std_in_fallen"] == 3.0
+
+
+def test_summary_of_signed_drifts_and_their_magnitudes():
+    eps = [{"fell": False, "steps": 5, "heading_drift_deg": h, "lateral_drift_m": y}
+           for h, y in ((30.0, -1.0), (-10.0, 3.0))]  # fmt: skip
+    s = ev.summarize(eps)
+    assert s["heading_drift_deg"] == 10.0 and s["heading_drift_abs_deg"] == 20.0
+    assert s["lateral_drift_m"] == 1.0 and s["lateral_drift_abs_m"] == 2.0
+    assert s["cog_osc_in"] is None and s["cog_osc_in_fallen"] is None
 
 
 # ------------------------------------------------------------------------------- CLI

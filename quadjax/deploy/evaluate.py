@@ -1,28 +1,38 @@
 """Deployment rollouts in plain MuJoCo and the metrics that summarize them.
 
 An episode (the paper's Algorithm 2): reset, then act deterministically until a fall or
-``seconds`` have passed. Per-episode metrics (all from the per-step ``info`` of ``SpotGymEnv``):
+``seconds`` have passed. Per-episode metrics (all from the per-step ``info`` of ``SpotGymEnv``;
+"settled": the samples at t > settle, 2 s):
 
-=================  ==========================================================================
-metric             definition
-=================  ==========================================================================
-steps              control steps taken (``ctrl_dt`` each)
-duration_s         steps · ctrl_dt, s
-fell               the episode ended in a fall (base too low or tilted, or a diverged sim)
-cog_osc_in         max − min of the whole-body COM height over the steps at t > settle (2 s), in
-cog_std_in         population std of the same samples, in
-cog_dev_in         mean |COM height − standing COM height| over all steps (the reward's ΔCoG), in
-forward_velocity   mean over steps of the base's world-x velocity (the reward's v), m/s
-distance_m         base x at the last step − base x at reset (world frame), m
-reward_mean        mean per-step reward (the training reward function)
-return             sum of the per-step rewards
-torque_mean_nm     mean over steps and the 12 joints of |actuator force|, N·m
-=================  ==========================================================================
+==================  =========================================================================
+metric              definition
+==================  =========================================================================
+steps               control steps taken (``ctrl_dt`` each)
+duration_s          steps · ctrl_dt, s
+fell                the episode ended in a fall (base too low or tilted, or a diverged sim)
+cog_osc_in          max − min of the whole-body COM height over the settled samples, in
+cog_std_in          population std of the same samples, in
+cog_osc_stride_in   mean over whole 1 s windows of the settled samples of max − min COM height, in
+cog_dev_in          mean |COM height − standing COM height| over all steps (the reward's ΔCoG), in
+com_vz_rms          RMS of the COM's vertical velocity (differences of settled heights), m/s
+forward_velocity    mean over steps of the base's world-x velocity (the reward's v), m/s
+ground_speed        mean over settled samples of the base's horizontal speed |(v_x, v_y)|, m/s
+distance_m          base x at the last step − base x at reset (world frame), m
+lateral_drift_m     base y at the last step − base y at reset (world frame), m, signed
+heading_drift_deg   unwrapped base yaw at the last step − yaw at reset, degrees (+ = left)
+foot_slip           mean horizontal speed of feet in contact (touch > 5 N), settled samples, m/s
+reward_mean         mean per-step reward (the training reward function)
+return              sum of the per-step rewards
+torque_mean_nm      mean over steps and the 12 joints of |actuator force|, N·m
+==================  =========================================================================
 
-COM samples are taken after each control step at t = k · ctrl_dt, k = 1 … steps. The summary
-counts ``falls`` and adds ``survival_rate`` and total ``steps``; it averages ``cog_osc_in`` and
-``cog_std_in`` over the episodes that did not fall (and lasted past the settle), every other metric
-over all episodes.
+COM samples are taken after each control step at t = k · ctrl_dt, k = 1 … steps; a fallen
+episode's figures cover what was simulated up to the fall. The summary counts ``falls`` and adds
+``survival_rate`` and total ``steps``; it averages the CoG gait figures (``cog_osc_in``,
+``cog_std_in``, ``cog_osc_stride_in``) over the episodes that did not fall (and lasted past the
+settle) and reports the same figures of the fallen episodes as ``<key>_fallen``; every other
+metric is averaged over all episodes, the drifts also as means of their magnitudes
+(``heading_drift_abs_deg``, ``lateral_drift_abs_m``).
 """
 
 from __future__ import annotations
@@ -35,22 +45,31 @@ from typing import Any
 
 import numpy as np
 
+from quadjax.deploy import gait
 from quadjax.deploy.gym_env import PushConfig, SpotGymEnv, fixed_params
 from quadjax.env.reward import INCH
 
 SETTLE_S = 2.0
-"""Seconds after reset excluded from the CoG oscillation figures (the stance settles)."""
+"""Seconds after reset excluded from the settled figures (the stance settles)."""
 
 EPISODE_KEYS: tuple[str, ...] = (
     "seed", "steps", "duration_s", "fell", "cog_osc_in", "cog_std_in", "cog_dev_in",
     "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
+    "cog_osc_stride_in", "com_vz_rms", "ground_speed", "lateral_drift_m", "heading_drift_deg",
+    "foot_slip",
 )  # fmt: skip
+_CORE_KEYS = (
+    "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "forward_velocity", "distance_m",
+    "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms", "ground_speed",
+    "lateral_drift_m", "heading_drift_deg", "foot_slip",
+)  # fmt: skip
+_GAIT_KEYS = ("cog_osc_in", "cog_std_in", "cog_osc_stride_in")
+"""CoG figures averaged over the surviving episodes (``<key>_fallen``: over the fallen ones)."""
+_ABS_KEYS = {"heading_drift_abs_deg": "heading_drift_deg", "lateral_drift_abs_m": "lateral_drift_m"}
 SUMMARY_KEYS: tuple[str, ...] = (
-    "episodes", "falls", "survival_rate", "steps", "duration_s", "cog_osc_in", "cog_std_in",
-    "cog_dev_in", "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
+    "episodes", "falls", "survival_rate", "steps", *_CORE_KEYS, *_ABS_KEYS,
+    *(f"{k}_fallen" for k in _GAIT_KEYS),
 )  # fmt: skip
-
-_GAIT_KEYS = ("cog_osc_in", "cog_std_in")
 
 Policy = Callable[[np.ndarray], np.ndarray]
 
@@ -65,6 +84,11 @@ class Trace:
     reward: list[float] = dataclasses.field(default_factory=list)
     abs_torque_nm: list[np.ndarray] = dataclasses.field(default_factory=list)
     base_x_m: list[float] = dataclasses.field(default_factory=list)
+    base_y_m: list[float] = dataclasses.field(default_factory=list)
+    yaw_rad: list[float] = dataclasses.field(default_factory=list)
+    base_vel_xy: list[np.ndarray] = dataclasses.field(default_factory=list)
+    foot_force_n: list[np.ndarray] = dataclasses.field(default_factory=list)
+    foot_speed_m_s: list[np.ndarray] = dataclasses.field(default_factory=list)
 
     def add(self, reward: float, info: dict[str, Any]) -> None:
         self.com_height_m.append(info["com_height_m"])
@@ -73,6 +97,11 @@ class Trace:
         self.reward.append(reward)
         self.abs_torque_nm.append(np.asarray(info["abs_torque_nm"]))
         self.base_x_m.append(float(info["base_pos_m"][0]))
+        self.base_y_m.append(float(info["base_pos_m"][1]))
+        self.yaw_rad.append(float(gait.yaw(info["base_quat"])))
+        self.base_vel_xy.append(np.asarray(info["base_vel_m_s"][:2]))
+        self.foot_force_n.append(np.asarray(info["foot_force_n"]))
+        self.foot_speed_m_s.append(np.asarray(info["foot_speed_m_s"]))
 
 
 def _mean(values: Sequence[float]) -> float | None:
@@ -80,15 +109,23 @@ def _mean(values: Sequence[float]) -> float | None:
 
 
 def episode_metrics(
-    trace: Trace, start_x_m: float, fell: bool, ctrl_dt: float, settle_s: float = SETTLE_S
+    trace: Trace,
+    start_x_m: float,
+    fell: bool,
+    ctrl_dt: float,
+    settle_s: float = SETTLE_S,
+    start_y_m: float = 0.0,
+    start_yaw_rad: float = 0.0,
 ) -> dict[str, Any]:
-    """The metrics of the module table from one episode's ``trace``."""
+    """The metrics of the module table from one episode's ``trace`` and its reset pose."""
     steps = len(trace.reward)
-    times = ctrl_dt * np.arange(1, steps + 1)
-    settled = np.asarray(trace.com_height_m)[times > settle_s + 1e-9]
-    osc = float(np.ptp(settled)) / INCH if settled.size else None
-    std = float(np.std(settled)) / INCH if settled.size else None
+    heights = gait.settled(trace.com_height_m, ctrl_dt, settle_s)
+    osc = float(np.ptp(heights)) / INCH if heights.size else None
+    std = float(np.std(heights)) / INCH if heights.size else None
     torque = np.mean(np.stack(trace.abs_torque_nm)) if steps else None
+    vel_xy = gait.settled(np.reshape(trace.base_vel_xy, (steps, 2)), ctrl_dt, settle_s)
+    feet = (np.reshape(getattr(trace, f), (steps, -1)) for f in ("foot_speed_m_s", "foot_force_n"))
+    speed, force = (gait.settled(f, ctrl_dt, settle_s) for f in feet)
     return {
         "steps": steps,
         "duration_s": steps * ctrl_dt,
@@ -101,6 +138,12 @@ def episode_metrics(
         "reward_mean": _mean(trace.reward),
         "return": float(np.sum(trace.reward)),
         "torque_mean_nm": None if torque is None else float(torque),
+        "cog_osc_stride_in": gait.cog_ptp_per_stride_in(heights, ctrl_dt),
+        "com_vz_rms": gait.com_vz_rms(heights, ctrl_dt),
+        "ground_speed": gait.ground_speed(vel_xy),
+        "lateral_drift_m": (trace.base_y_m[-1] - start_y_m) if steps else 0.0,
+        "heading_drift_deg": gait.heading_drift_deg([start_yaw_rad, *trace.yaw_rad]),
+        "foot_slip": gait.foot_slip(speed, force),
     }
 
 
@@ -119,7 +162,8 @@ def run_episode(
     """
     env.episode_steps = max(1, round(seconds / env.config.ctrl_dt))
     obs, info = env.reset(seed=seed, options=options)
-    start_x = float(info["base_pos_m"][0])
+    start = {"start_x_m": float(info["base_pos_m"][0]), "start_y_m": float(info["base_pos_m"][1]),
+             "start_yaw_rad": float(gait.yaw(info["base_quat"]))}  # fmt: skip
     trace, fell, k = Trace(), False, 0
     if on_step:
         on_step(0)
@@ -132,11 +176,11 @@ def run_episode(
         if terminated or truncated:
             fell = terminated
             break
-    return {"seed": seed, **episode_metrics(trace, start_x, fell, env.config.ctrl_dt)}
+    return {"seed": seed, **episode_metrics(trace, fell=fell, ctrl_dt=env.config.ctrl_dt, **start)}
 
 
 def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Means over episodes (ignoring missing values), fall count, survival rate, total steps."""
+    """The summary keys of the module docstring (means ignore missing values)."""
     n = len(episodes)
     falls = sum(int(e["fell"]) for e in episodes)
     out: dict[str, Any] = {
@@ -145,10 +189,19 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "survival_rate": (n - falls) / n if n else None,
         "steps": int(sum(e["steps"] for e in episodes)),
     }
-    for key in SUMMARY_KEYS[4:]:
+
+    def mean(key: str, pool: Sequence[dict[str, Any]], fn=float) -> float | None:
+        return _mean([fn(e[key]) for e in pool if e.get(key) is not None])
+
+    walked = [e for e in episodes if not e["fell"]]
+    fallen = [e for e in episodes if e["fell"]]
+    for key in _CORE_KEYS:
         # The gait's CoG figures come from the episodes that kept walking; a fall would swamp them.
-        pool = [e for e in episodes if not e["fell"]] if key in _GAIT_KEYS else episodes
-        out[key] = _mean([e[key] for e in pool if e[key] is not None])
+        out[key] = mean(key, walked if key in _GAIT_KEYS else episodes)
+    for key, signed in _ABS_KEYS.items():
+        out[key] = mean(signed, episodes, abs)
+    for key in _GAIT_KEYS:
+        out[f"{key}_fallen"] = mean(key, fallen)
     return out
 
 
@@ -174,20 +227,23 @@ def evaluate(
 
 @dataclasses.dataclass(frozen=True)
 class SweepGrid:
-    """The robustness grid: every combination of the three axes is one cell."""
+    """The robustness grid: every combination of the four axes is one cell."""
 
     ground_friction: tuple[float, ...] = (0.3, 0.6, 1.0, 1.5)
     """Sliding friction μ of floor and feet (training draws from [0.4, 1.2])."""
     mass_scale: tuple[float, ...] = (0.8, 1.0, 1.25)
     """One scale for every link mass and inertia (training: 0.9–1.1 per link)."""
     push_force_n: tuple[float, ...] = (0.0, 50.0, 100.0, 200.0)
-    """Lateral push force, N, held for ``push.duration_s`` every ``push.interval_s``."""
+    """Push force, N, held for ``push.duration_s`` every ``push.interval_s``."""
+    latency_steps: tuple[int, ...] = (0,)
+    """Action latency, control steps (``SpotGymEnv.latency_steps``)."""
     push: PushConfig = PushConfig()
-    """Timing of the pushes (its ``force_n`` is replaced by each cell's force)."""
+    """Timing and direction of the pushes (its ``force_n`` is replaced by each cell's force)."""
 
-    def cells(self) -> list[tuple[float, float, float]]:
-        """``(ground_friction, mass_scale, push_force_n)`` of every cell."""
-        return list(itertools.product(self.ground_friction, self.mass_scale, self.push_force_n))
+    def cells(self) -> list[tuple[float, float, float, int]]:
+        """``(ground_friction, mass_scale, push_force_n, latency_steps)`` of every cell."""
+        axes = (self.ground_friction, self.mass_scale, self.push_force_n, self.latency_steps)
+        return list(itertools.product(*axes))
 
 
 def sweep(
@@ -199,28 +255,32 @@ def sweep(
     seed: int = 0,
     on_cell: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Evaluate every cell of ``grid`` (the same seeds in every cell); ``on_cell`` per result."""
-    saved_push = env.push
+    """Evaluate every cell of ``grid`` (the same seeds in every cell); ``on_cell`` per result.
+
+    A row holds the cell (``ground_friction``, ``mass_scale``, ``push_force_n``,
+    ``push_impulse_ns``, ``latency_steps``) and the ``summarize`` keys of its episodes.
+    """
+    saved = env.push, env.latency_steps
     rows = []
     try:
-        for friction, mass, force in grid.cells():
+        for friction, mass, force, latency in grid.cells():
             env.push = dataclasses.replace(grid.push, force_n=force) if force else None
+            env.latency_steps = latency
             params = fixed_params(env.targets, ground_friction=friction, mass_scale=mass)
             results = evaluate(env, policy, episodes, seconds, seed, {"params": params})
-            summary = summarize(results)
             row = {
                 "ground_friction": friction,
                 "mass_scale": mass,
                 "push_force_n": force,
                 "push_impulse_ns": force * grid.push.duration_s,
-                **{k: summary[k] for k in ("episodes", "survival_rate", "cog_osc_in",
-                                           "cog_std_in", "forward_velocity", "distance_m")},
-            }  # fmt: skip
+                "latency_steps": latency,
+                **summarize(results),
+            }
             rows.append(row)
             if on_cell:
                 on_cell(row)
     finally:
-        env.push = saved_push
+        env.push, env.latency_steps = saved
     return rows
 
 
