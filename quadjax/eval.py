@@ -3,8 +3,10 @@
 CHECKPOINT is a run directory (its latest checkpoint), one ``checkpoints/<iteration>`` directory,
 or a ``.npz`` written by ``python -m quadjax.export``. Everything else (control loop, action
 mapping, observation layout, normalizer, network) comes from it. Actions are deterministic (the
-policy mean); physics are nominal and sensors noise-free unless ``--randomize``. Metric
-definitions: ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``.
+policy mean); physics are nominal and sensors noise-free unless ``--randomize``; latency, motor
+strength, observation noise and pushes are off unless asked for. Metric and option definitions:
+``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds every metric, the table the
+main ones.
 
 Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint, or bad flags (one line on
 stderr); 1 rendering or the viewer failed.
@@ -13,6 +15,7 @@ stderr); 1 rendering or the viewer failed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -24,19 +27,24 @@ import numpy as np
 
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy.load import LoadError, PolicyBundle, load
+from quadjax.deploy.perturb import PushConfig, parse_obs_noise
 
-# (key, header, format): the column width is the header's.
+# (key, header, format): the column width is the header's. Both tables stay within 130 characters;
+# cog_std_in, distance_m, com_vz_rms, foot_slip, torque_mean_nm and return are in the JSON only.
+_GAIT_COLUMNS = (
+    ("cog_dev_in", "cog_dev_in", ".3f"), ("cog_osc_in", "cog_osc_in", ".3f"),
+    ("cog_osc_stride_in", "stride_in", ".3f"), ("forward_velocity", "fwd_vel_m/s", ".3f"),
+    ("ground_speed", "speed_m/s", ".3f"), ("heading_drift_deg", "heading_deg", "+.1f"),
+    ("lateral_drift_m", "lateral_m", "+.2f"),
+)  # fmt: skip
 _EPISODE_COLUMNS = (
     ("episode", "episode", "d"), ("seed", " seed", "d"), ("steps", "steps", "d"),
-    ("fell", " fell", ""), ("cog_osc_in", "cog_osc_in", ".3f"), ("cog_std_in", "cog_std_in", ".3f"),
-    ("forward_velocity", "fwd_vel_m/s", ".3f"), ("distance_m", "distance_m", ".2f"),
-    ("reward_mean", "reward_mean", ".4f"), ("torque_mean_nm", "torque_nm", ".2f"),
+    ("fell", " fell", ""), *_GAIT_COLUMNS, ("reward_mean", "reward_mean", ".4f"),
 )  # fmt: skip
 _SWEEP_COLUMNS = (
     ("ground_friction", "friction", ".2f"), ("mass_scale", "mass_scale", ".2f"),
-    ("push_force_n", "push_N", ".0f"), ("push_impulse_ns", "impulse_Ns", ".1f"),
-    ("survival_rate", "survival", ".2f"), ("cog_osc_in", "cog_osc_in", ".3f"),
-    ("cog_std_in", "cog_std_in", ".3f"), ("forward_velocity", "fwd_vel_m/s", ".3f"),
+    ("push_force_n", "push_N", ".0f"), ("latency_steps", "latency", "d"),
+    ("survival_rate", "survival", ".2f"), *_GAIT_COLUMNS,
 )  # fmt: skip
 
 
@@ -78,9 +86,57 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--viewer", action="store_true", help="watch in the interactive viewer")
     p.add_argument("--randomize", action="store_true",
                    help="Table 2 physics and gyro noise, re-drawn every episode")  # fmt: skip
+    p.add_argument("--latency-steps", type=int, default=0, metavar="N",
+                   help="apply actions N control steps late (queue starts at home)")  # fmt: skip
+    p.add_argument("--motor-strength", type=float, default=1.0, metavar="S",
+                   help="actuator gains and force limits x S")  # fmt: skip
+    p.add_argument("--obs-noise", type=parse_obs_noise, default=0.0, metavar="SIGMA",
+                   help="Gaussian noise on every observation entry, or per field: "
+                        "gyro=0.05,joint_vel=0.1 (field units)")  # fmt: skip
+    p.add_argument("--push-force", type=float, default=0.0, metavar="N",
+                   help="push the base: N newtons, 0.2 s every 2.5 s from 2.5 s")  # fmt: skip
+    p.add_argument("--push-direction", type=_direction, default=None, metavar="DIR",
+                   help="random (per push, seeded; --push-force default), alternate (+y/-y; "
+                        "--sweep default) or a heading in degrees (0 = +x, 90 = +y)")  # fmt: skip
     p.add_argument("--sweep", action="store_true",
-                   help="robustness grid: friction x mass scale x lateral push")  # fmt: skip
+                   help="robustness grid: friction x mass scale x push (x latency)")  # fmt: skip
+    p.add_argument("--sweep-latency", type=_int_list, default=None, metavar="N,N",
+                   help="sweep latency axis (default: --latency-steps)")  # fmt: skip
     return p
+
+
+def _direction(text: str) -> dict[str, Any]:
+    if text in ("random", "alternate"):
+        return {"direction": text}
+    try:
+        return {"direction": "fixed", "angle_deg": float(text)}
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"random, alternate or degrees, got {text!r}") from None
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"comma-separated integers, got {text!r}") from None
+
+
+def _conditions(settings: dict[str, Any]) -> str:
+    """The robustness options in effect, as a phrase (empty when none)."""
+    out = []
+    if settings["latency_steps"]:
+        ms = 1000 * settings["latency_steps"] * settings["ctrl_dt"]
+        out.append(f"latency {settings['latency_steps']} step(s) ({ms:g} ms)")
+    if settings["motor_strength"] != 1.0:
+        out.append(f"motor strength x{settings['motor_strength']:g}")
+    if settings["obs_noise"]:
+        out.append(f"obs noise sigma {settings['obs_noise']}")
+    if settings["push"]:
+        push = settings["push"]
+        fixed = push["direction"] == "fixed"
+        heading = f"{push['angle_deg']:g} deg" if fixed else push["direction"]
+        out.append(f"pushes {push['force_n']:g} N ({heading})")
+    return "".join(f", {c}" for c in out)
 
 
 def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summary) -> None:
@@ -90,7 +146,8 @@ def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summar
         trained = f" (iteration {bundle.iteration}, {bundle.env_steps:,} env steps)"
     physics = "Table 2 randomization" if settings["randomize"] else "nominal physics"
     print(f"{bundle.source}{trained}")
-    print(f"plain MuJoCo, {physics}, {settings['seconds']:g} s episodes, deterministic actions")
+    print(f"plain MuJoCo, {physics}{_conditions(settings)}, {settings['seconds']:g} s episodes, "
+          "deterministic actions")  # fmt: skip
     print(_header(_EPISODE_COLUMNS))
     for i, e in enumerate(episodes):
         print(_row({"episode": i, **e}, _EPISODE_COLUMNS))
@@ -153,6 +210,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes < 1 or (args.seconds is not None and args.seconds <= 0):
         print("error: --episodes and --seconds must be positive", file=sys.stderr)
         return 2
+    latencies = args.sweep_latency or (args.latency_steps,)
+    if min(args.latency_steps, *latencies) < 0 or args.push_force < 0 or args.motor_strength <= 0:
+        print("error: latencies and --push-force must be >= 0, --motor-strength > 0",
+              file=sys.stderr)  # fmt: skip
+        return 2
     try:
         width, height = (int(v) for v in args.video_size.lower().split("x"))
     except ValueError:
@@ -174,11 +236,22 @@ def main(argv: list[str] | None = None) -> int:
     env_config = bundle.config.env
     seconds = args.seconds or env_config.episode_length * env_config.ctrl_dt
     render_mode = "rgb_array" if args.video else None
-    env = SpotGymEnv(env_config, randomize=args.randomize, render_mode=render_mode,
-                     width=width, height=height)  # fmt: skip
+    push = None
+    if args.push_force > 0:
+        direction = args.push_direction or {"direction": "random"}
+        push = PushConfig(force_n=args.push_force, **direction)
+    robust = {"latency_steps": args.latency_steps, "motor_strength": args.motor_strength,
+              "obs_noise": args.obs_noise}  # fmt: skip
+    try:
+        env = SpotGymEnv(env_config, randomize=args.randomize, render_mode=render_mode,
+                         width=width, height=height, push=push, **robust)  # fmt: skip
+    except ValueError as err:  # an unknown --obs-noise field
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     settings = {"episodes": args.episodes, "seconds": seconds, "seed": args.seed,
                 "randomize": args.randomize, "seed_index": args.seed_index,
-                "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt}  # fmt: skip
+                "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt, **robust,
+                "push": None if push is None else dataclasses.asdict(push)}  # fmt: skip
 
     hooks, video, viewer = [], None, None
     try:
@@ -229,12 +302,16 @@ def main(argv: list[str] | None = None) -> int:
         "summary": summary,
     }
     if args.sweep:
-        grid = ev.SweepGrid()
+        grid = ev.SweepGrid(latency_steps=latencies)
+        if args.push_direction:
+            grid = dataclasses.replace(grid, push=PushConfig(**args.push_direction))
         print(f"\nrobustness sweep: {args.episodes} episode(s) of {seconds:g} s per cell, pushes "
               f"of {grid.push.duration_s:g} s every {grid.push.interval_s:g} s from "
-              f"t = {grid.push.start_s:g} s")  # fmt: skip
+              f"t = {grid.push.start_s:g} s ({grid.push.direction})"
+              f"{_conditions({**settings, 'latency_steps': 0, 'push': None})}")  # fmt: skip
         print(_header(_SWEEP_COLUMNS))
-        sweep_env = SpotGymEnv(env_config)
+        sweep_env = SpotGymEnv(env_config, motor_strength=args.motor_strength,
+                               obs_noise=args.obs_noise)  # fmt: skip
         cells = ev.sweep(
             sweep_env,
             policy,
@@ -244,17 +321,11 @@ def main(argv: list[str] | None = None) -> int:
             args.seed,
             on_cell=lambda row: print(_row(row, _SWEEP_COLUMNS), flush=True),
         )
-        result["sweep"] = {"grid": ev.clean_json(_grid_json(grid)), "cells": cells}
+        result["sweep"] = {"grid": ev.clean_json(dataclasses.asdict(grid)), "cells": cells}
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(ev.clean_json(result), indent=2) + "\n")
     return 0
-
-
-def _grid_json(grid: ev.SweepGrid) -> dict[str, Any]:
-    import dataclasses
-
-    return dataclasses.asdict(grid)
 
 
 if __name__ == "__main__":

@@ -98,6 +98,29 @@ def test_summary_of_signed_drifts_and_their_magnitudes():
     assert s["cog_osc_in"] is None and s["cog_osc_in_fallen"] is None
 
 
+def test_tables_fit_130_characters():
+    for columns in (eval_cli._EPISODE_COLUMNS, eval_cli._SWEEP_COLUMNS):
+        assert len(eval_cli._header(columns)) <= 130
+    row = {"episode": "mean", "fell": "10/10", "heading_drift_deg": -123.456,
+           "lateral_drift_m": 45.678, "cog_osc_in": 1.5, "steps": 1000}  # fmt: skip
+    line = eval_cli._row(row, eval_cli._EPISODE_COLUMNS)
+    assert len(line) == len(eval_cli._header(eval_cli._EPISODE_COLUMNS))
+    assert "-123.5" in line and "+45.68" in line
+
+
+def test_robustness_flags_parse():
+    args = eval_cli.build_parser().parse_args(
+        ["ckpt", "--latency-steps", "2", "--motor-strength", "0.8", "--obs-noise",
+         "gyro=0.05,joint_vel=0.1", "--push-force", "100", "--push-direction", "45",
+         "--sweep-latency", "0,1"]
+    )  # fmt: skip
+    assert (args.latency_steps, args.motor_strength) == (2, 0.8)
+    assert args.obs_noise == {"gyro": 0.05, "joint_vel": 0.1}
+    assert args.push_direction == {"direction": "fixed", "angle_deg": 45.0}
+    assert args.sweep_latency == (0, 1)
+    assert eval_cli.build_parser().parse_args(["c", "--obs-noise", "0.01"]).obs_noise == 0.01
+
+
 # ------------------------------------------------------------------------------- CLI
 
 
@@ -114,7 +137,9 @@ def test_eval_writes_every_key(spot_run, tmp_path, capsys):
     table = capsys.readouterr().out
     assert "cog_osc_in" in table and "mean" in table
     for key in ("cog_osc_in", "cog_std_in", "forward_velocity", "distance_m", "falls",
-                "reward_mean", "torque_mean_nm", "steps"):  # fmt: skip
+                "reward_mean", "torque_mean_nm", "steps", "heading_drift_deg", "lateral_drift_m",
+                "ground_speed", "cog_osc_stride_in", "com_vz_rms", "foot_slip",
+                "cog_osc_in_fallen"):  # fmt: skip
         assert key in result["summary"], key
     assert set(result["summary"]) == set(ev.SUMMARY_KEYS)
     assert len(result["episodes"]) == 2
@@ -123,8 +148,11 @@ def test_eval_writes_every_key(spot_run, tmp_path, capsys):
     first = result["episodes"][0]
     if not first["fell"]:
         assert first["steps"] == 150 and first["cog_osc_in"] is not None
+        assert first["ground_speed"] >= 0 and first["com_vz_rms"] >= 0
     assert result["summary"]["steps"] == sum(e["steps"] for e in result["episodes"])
     assert result["iteration"] == 2 and result["settings"]["randomize"] is False
+    assert result["settings"]["latency_steps"] == 0 and result["settings"]["push"] is None
+    assert "heading_deg" in table and "speed_m/s" in table
     # Seeds give different reset perturbations, hence different episodes.
     assert result["episodes"][0]["reward_mean"] != result["episodes"][1]["reward_mean"]
 
@@ -145,18 +173,47 @@ def test_eval_is_deterministic_and_export_evaluates_identically(spot_run, tmp_pa
 
 @pytest.mark.slow
 def test_randomize_and_sweep(spot_run, tmp_path, monkeypatch):
-    small = ev.SweepGrid(ground_friction=(0.3, 1.5), mass_scale=(1.25,), push_force_n=(0.0, 400.0))
-    monkeypatch.setattr(ev, "SweepGrid", lambda: small)
+    grid_class = ev.SweepGrid
+
+    def small(latency_steps):
+        return grid_class(ground_friction=(0.3, 1.5), mass_scale=(1.25,),
+                          push_force_n=(0.0, 400.0), latency_steps=latency_steps)  # fmt: skip
+
+    monkeypatch.setattr(ev, "SweepGrid", small)
     code, result = run_eval([spot_run, "--episodes", "1", "--seconds", "3.5", "--randomize",
-                             "--sweep"], tmp_path)  # fmt: skip
+                             "--sweep", "--sweep-latency", "0,2"], tmp_path)  # fmt: skip
     assert code == 0 and result["settings"]["randomize"] is True
     cells = result["sweep"]["cells"]
-    assert [(c["ground_friction"], c["push_force_n"]) for c in cells] == [
-        (0.3, 0.0), (0.3, 400.0), (1.5, 0.0), (1.5, 400.0)]  # fmt: skip
+    assert [(c["ground_friction"], c["push_force_n"], c["latency_steps"]) for c in cells] == [
+        (f, p, n) for f in (0.3, 1.5) for p in (0.0, 400.0) for n in (0, 2)]  # fmt: skip
     for c in cells:
         assert 0.0 <= c["survival_rate"] <= 1.0 and c["mass_scale"] == 1.25
-    # A 400 N push (80 N·s) changes the episode.
+        assert set(ev.SUMMARY_KEYS) <= set(c)
+    # A 400 N push (80 N·s) changes the episode, and so does a 2-step latency.
+    assert cells[0]["forward_velocity"] != cells[2]["forward_velocity"]
     assert cells[0]["forward_velocity"] != cells[1]["forward_velocity"]
+    assert result["sweep"]["grid"]["push"]["direction"] == "alternate"
+
+
+@pytest.mark.slow
+def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
+    base = [spot_run, "--episodes", "1", "--seconds", "3"]
+    _, nominal = run_eval(base, tmp_path, "nominal.json")
+    capsys.readouterr()
+    options = {
+        "latency": ["--latency-steps", "1"],
+        "motors": ["--motor-strength", "0.7"],
+        "noise": ["--obs-noise", "0.05"],
+        "push": ["--push-force", "300", "--push-direction", "0"],
+    }
+    for name, flags in options.items():
+        code, result = run_eval([*base, *flags], tmp_path, f"{name}.json")
+        assert code == 0, name
+        assert result["episodes"][0]["reward_mean"] != nominal["episodes"][0]["reward_mean"], name
+    assert result["settings"]["push"]["direction"] == "fixed"
+    assert "pushes 300 N (0 deg)" in capsys.readouterr().out
+    code, _ = run_eval([*base, "--obs-noise", "elbow=0.1"], tmp_path, "bad.json")
+    assert code == 2 and "unknown fields" in capsys.readouterr().err
 
 
 @pytest.mark.slow
