@@ -5,10 +5,9 @@ This is the one place the deployment action path delays actions. The functions a
 numpy or ``jax.numpy`` arrays alike (the queue is an array, not a Python deque), so a jitted env
 can carry the queue in its state and share them.
 
-With a latency of N steps, the action the policy returns at control step k (from the observation
-after step k − 1) drives the joints during step k + N; during steps 0 … N − 1 the queue's initial
-entries (the home action: the action whose targets are the home pose) drive them. N = 0 is the
-undelayed loop.
+With a latency of N steps, the action passed to the k-th control step after a reset (k = 0, 1, …)
+drives the joints during step k + N; during steps 0 … N − 1 the queue's initial entries (the home
+action: the action whose targets are the home pose) drive them. N = 0 is the undelayed loop.
 """
 
 from __future__ import annotations
