@@ -43,7 +43,7 @@ def test_heading_penalty_has_the_right_sign_and_size():
     straight, m0 = _shaping(heading_weight=2.0)
     turned, m1 = _shaping(quat=_quat_yaw(0.5), heading_weight=2.0)
     assert float(straight) == pytest.approx(0.0, abs=1e-9)
-    assert float(turned) == pytest.approx(-2.0 * 0.25, rel=1e-5)  # a penalty: facing away costs
+    assert float(turned) == pytest.approx(-2.0 * (1 - math.cos(0.5)), rel=1e-5)  # facing away costs
     assert float(turned) < float(straight)
     other_way, _ = _shaping(quat=_quat_yaw(-0.5), heading_weight=2.0)
     assert float(other_way) == pytest.approx(float(turned), rel=1e-5)

@@ -43,8 +43,8 @@ class RewardConfig:
     """With a target v*: ``cap``: min(v, v*); ``exp``: v* · exp(−(v − v*)² / (v*/2)²), which
     peaks at v* like the cap but also pays less for overshooting."""
     heading_weight: float = 0.0
-    """Penalty weight on the squared heading error yaw², rad² (yaw of the base relative to the
-    world x axis, the direction it faces at reset)."""
+    """Penalty weight on the heading error 1 − cos(yaw) ∈ [0, 2] (≈ yaw²/2 when small; yaw of the
+    base about world z from the x axis, the direction it faces at reset)."""
     lateral_velocity_weight: float = 0.0
     """Penalty weight on the squared world-y base velocity, (m/s)²."""
     vertical_velocity_weight: float = 0.0

@@ -160,7 +160,7 @@ def shaping_terms(
     v = jnp.asarray(base_velocity)
     gravity = projected_gravity(base_quat)
     return {
-        "heading": jnp.square(yaw(base_quat)),
+        "heading": 1.0 - jnp.cos(yaw(base_quat)),
         "lateral_velocity": jnp.square(v[..., 1]),
         "vertical_velocity": jnp.square(v[..., 2]),
         "orientation": jnp.sum(jnp.square(gravity[..., :2]), axis=-1),
