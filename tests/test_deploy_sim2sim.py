@@ -23,7 +23,9 @@ import pytest
 from quadjax.deploy.gym_env import SpotGymEnv
 from quadjax.env import EnvConfig, RandomizeConfig, SpotEnv
 
-CONFIG = EnvConfig(randomize=RandomizeConfig(enabled=False))
+EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
+CONFIG = EnvConfig(randomize=RandomizeConfig(enabled=False), obs_extras=EXTRAS)
+CONTACTS = slice(48 + 3 + 12, 48 + 3 + 12 + 4)  # binary flags: may flip at a touchdown instant
 SECONDS = 1.0
 POS_TOL, COM_TOL, REWARD_TOL = 1e-3, 2.5e-4, 1e-3
 
@@ -83,8 +85,13 @@ def test_mujoco_follows_mjx_for_one_second(mjx_run):
     np.testing.assert_allclose(reward, mjx_reward, atol=REWARD_TOL, rtol=0)
     # The observation the policy sees: joint angles tightly, the rest relative to its scale.
     np.testing.assert_allclose(obs[:, :12], mjx_obs[:, :12], atol=POS_TOL, rtol=0)
-    scale = np.abs(mjx_obs).max(axis=0) + 1e-3
-    assert np.max(np.abs(obs - mjx_obs) / scale) < 0.05
+    assert obs.shape[1] == 48 + 3 + 12 + 4
+    continuous = np.r_[0 : CONTACTS.start]
+    scale = np.abs(mjx_obs[:, continuous]).max(axis=0) + 1e-3
+    assert np.max(np.abs(obs[:, continuous] - mjx_obs[:, continuous]) / scale) < 0.05
+    np.testing.assert_allclose(obs[:, 51:63], actions(CONFIG), atol=1e-6)  # the last action
+    assert 0 < mjx_obs[:, CONTACTS].mean() < 1  # feet lift and land
+    assert np.mean(obs[:, CONTACTS] == mjx_obs[:, CONTACTS]) >= 0.95
 
 
 @pytest.mark.parametrize(
