@@ -44,7 +44,7 @@ PAPER = {
     },
     "transfer_rate": 0.92,
 }
-"""The paper's numbers (docs/paper.md: those marked † come from the project's specification)."""
+"""The paper's numbers (docs/paper.md quotes each with its section or table)."""
 
 DEFINITIONS = {
     "reward_mean": "r̄_k: mean per-step reward over iteration k's rollout (all envs of one seed)",
