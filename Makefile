@@ -13,7 +13,7 @@ RUN_DIR ?= runs/$(PRESET)
 CKPT   ?= $(RUN_DIR)
 TRIALS ?= 50
 
-.PHONY: setup lock train eval test lint bench sweep mjcf clean
+.PHONY: setup lock train eval test lint bench sweep mjcf gpu-run clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,10 @@ bench: $(STAMP)
 
 sweep: $(STAMP)
 	$(PY) -m quadjax.sweep --trials $(TRIALS) $(ARGS)
+
+# All GPU work in one command, on the CUDA host (docs/benchmarks.md): make gpu-run OUT=DIR
+gpu-run:
+	bash tools/gpu_run.sh $(OUT) $(ARGS)
 
 mjcf: $(STAMP)
 	$(PY) -m quadjax.model.convert

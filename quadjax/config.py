@@ -114,13 +114,15 @@ def paper() -> RunConfig:
 
 def walker_env(env: EnvConfig | None = None) -> EnvConfig:
     """The env options of the ``cpu`` and ``gpu`` presets beyond the paper (docs/gait.md chose
-    them by ablation; each is a deviation in docs/paper.md): a 1.2 m/s target speed, heading,
+    them by ablation; each is a deviation in docs/paper.md): a 1.2 m/s target speed (velocity
+    weight 0.5), heading,
     lateral, vertical-velocity, roll/pitch and action-rate penalties, a fall penalty, projected
     gravity, the previous action and foot contacts in the observation, up to one control step of
     action latency and 0.5 m/s pushes every 4 s in training."""
     env = env or EnvConfig()
     rew = dataclasses.replace(
-        env.reward, velocity_target=1.2, heading_weight=1.0, lateral_velocity_weight=0.5,
+        env.reward, velocity_weight=0.5, velocity_target=1.2, heading_weight=0.3,
+        lateral_velocity_weight=0.5,
         vertical_velocity_weight=1.0, orientation_weight=1.0, action_rate_weight=0.01,
         termination_penalty=5.0,
     )  # fmt: skip
