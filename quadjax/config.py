@@ -15,6 +15,7 @@ import dataclasses
 import functools
 import inspect
 import json
+import math
 import textwrap
 import types
 import typing
@@ -65,6 +66,8 @@ class LoopConfig:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first inconsistent field."""
+        if not 0 <= self.seed < 2**32:  # jax.random.PRNGKey keeps only the low 32 bits
+            raise ValueError(f"seed must lie in [0, 2**32), got {self.seed}")
         for name in ("num_seeds", "checkpoint_every", "max_checkpoints", "log_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -88,6 +91,7 @@ class RunConfig:
 
     def validate(self) -> None:
         """Raise ``ConfigError`` on the first inconsistency."""
+        check_finite(self)
         if self.task not in typing.get_args(Task):
             raise ConfigError(f"unknown task {self.task!r}; choose from {typing.get_args(Task)}")
         try:
@@ -101,6 +105,23 @@ class RunConfig:
                 raise ConfigError(
                     f"{name} {value} does not divide by --devices {self.loop.devices}"
                 )
+
+
+def check_finite(config: Any, where: str = "") -> None:
+    """``ConfigError`` naming the first float field (also inside tuples) of ``config`` or its
+    nested dataclasses that is nan or infinite: every field, so new ones are covered too."""
+    for f in dataclasses.fields(config):
+        value, path = getattr(config, f.name), f"{where}{f.name}"
+        if dataclasses.is_dataclass(value):
+            check_finite(value, f"{path}.")
+            continue
+        for item in value if isinstance(value, tuple) else (value,):
+            if isinstance(item, float) and not math.isfinite(item):
+                raise ConfigError(f"{path} is {item}; give a finite number (--{_dashed(path)})")
+
+
+def _dashed(dotted: str) -> str:
+    return dotted.replace("_", "-")
 
 
 # ---------------------------------------------------------------------------------------- PRESETS
@@ -180,6 +201,8 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         if len(item_types) != len(value):
             raise ConfigError(f"{where}: expected {len(item_types)} values, got {len(value)}")
         return tuple(_coerce(t, v, where) for t, v in zip(item_types, value, strict=True))
+    if isinstance(value, bool) and tp in (int, float):  # JSON true would read as 1
+        raise ConfigError(f"{where}: expected a number, got {json.dumps(value)}")
     try:
         if tp is bool:
             if isinstance(value, str):
@@ -196,6 +219,9 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
 
 def merge(config: Any, updates: dict[str, Any], where: str = "config") -> Any:
     """``config`` with the (possibly partial, nested) ``updates`` applied; validates types."""
+    if not isinstance(updates, dict):
+        kind = type(updates).__name__
+        raise ConfigError(f"{where}: expected a JSON object of fields, got a {kind}")
     hints = _hints(type(config))
     changes = {}
     for name, value in updates.items():
@@ -208,7 +234,7 @@ def merge(config: Any, updates: dict[str, Any], where: str = "config") -> Any:
             changes[name] = _coerce(hints[name], value, f"{where}.{name}")
     try:
         return dataclasses.replace(config, **changes)
-    except ValueError as err:  # a sub-config's __post_init__ check
+    except (ValueError, ArithmeticError) as err:  # a sub-config's __post_init__ check
         raise ConfigError(f"{where}: {err}") from None
 
 
@@ -371,7 +397,10 @@ def resolve(inv: Invocation) -> RunConfig:
             data = json.loads(Path(inv.config_file).read_text())
         except (OSError, json.JSONDecodeError) as err:
             raise ConfigError(f"cannot read --config {inv.config_file}: {err}") from None
-        config = merge(config, data)
+        try:
+            config = merge(config, data)
+        except ConfigError as err:
+            raise ConfigError(f"in --config {inv.config_file}: {err}") from None
     config = merge(config, nest(inv.overrides))
     config.validate()
     return config

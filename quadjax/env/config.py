@@ -109,6 +109,10 @@ class EnvConfig:
             raise ValueError(f"action_mode must be 'residual' or 'paper', got {self.action_mode!r}")
         if self.reset_mode not in ("fresh", "cached"):
             raise ValueError(f"reset_mode must be 'fresh' or 'cached', got {self.reset_mode!r}")
+        if not (self.ctrl_dt > 0 and self.sim_dt > 0):
+            raise ValueError(f"ctrl_dt and sim_dt must be > 0, got {self.ctrl_dt}, {self.sim_dt}")
+        if self.episode_length < 1:
+            raise ValueError(f"episode_length must be >= 1, got {self.episode_length}")
         ratio = self.ctrl_dt / self.sim_dt
         if ratio < 1 or abs(ratio - round(ratio)) > 1e-6:
             raise ValueError(f"ctrl_dt {self.ctrl_dt} is not a multiple of sim_dt {self.sim_dt}")
