@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from quadjax import provenance
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy.load import LoadError, PolicyBundle, load
 
@@ -246,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         result["sweep"] = {"grid": ev.clean_json(_grid_json(grid)), "cells": cells}
     if args.json:
+        result["provenance"] = provenance.record()
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(ev.clean_json(result), indent=2) + "\n")
     return 0

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import gzip
-import importlib.metadata
 import json
 import os
 import platform
@@ -27,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from quadjax import config as run_config
+from quadjax import provenance as package_provenance
 from quadjax.experiments.plan import RUNS, Scale
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -101,27 +101,17 @@ def _cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def versions() -> dict[str, str]:
-    """Versions of the packages that decide the numbers."""
-    out = {"python": platform.python_version()}
-    for name in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "optax", "flax"):
-        try:
-            out[name] = importlib.metadata.version(name)
-        except importlib.metadata.PackageNotFoundError:
-            out[name] = "missing"
-    return out
-
-
 def provenance(argv: Sequence[str], device: dict[str, Any], scale: Scale) -> dict[str, Any]:
-    """What every result file carries: command, device, commit, date (UTC), scale, versions (the
-    CLI adds ``elapsed_s``, the command's wall time when the files were written)."""
+    """What every result file carries: command, device, commit, date (UTC), scale, versions and
+    the dependency lock (``quadjax.provenance.record``; the CLI adds ``elapsed_s``, the command's
+    wall time when the files were written)."""
     return {
         "command": shlex.join(["python", "-m", "quadjax.experiments", *argv]),
         "device": device,
         "commit": git_commit(),
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "scale": scale.name,
-        "versions": versions(),
+        **package_provenance.record(),
     }
 
 
