@@ -8,12 +8,15 @@
   ``iteration``, ``env_steps``, ``wall_s``.
 
 Saves are synchronous and orbax commits each one by an atomic rename, so a process killed mid-save
-leaves the previous checkpoints valid. Any path problem or mismatch raises ``CheckpointError``.
+leaves the previous checkpoints valid. A checkpoint damaged afterwards (a truncated file) is skipped
+by ``restore_newest``, which resumes from the newest intact one. Any path problem, mismatch or
+failed write raises ``CheckpointError``.
 """
 
 from __future__ import annotations
 
 import logging
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -80,16 +83,19 @@ class Checkpointer:
     def save(self, step: int, state: Any, meta: dict[str, Any]) -> Path:
         """Save ``state`` (a seed-batched ``TrainState``) and ``meta`` as checkpoint ``step``."""
         policy = {"params": state.params, "normalizer": state.normalizer}
-        self._mngr.save(
-            step,
-            args=ocp.args.Composite(
-                state=ocp.args.StandardSave(_flat(state)),
-                policy=ocp.args.StandardSave(_flat(policy)),
-                meta=ocp.args.JsonSave({"format": FORMAT_VERSION, **meta}),
-            ),
-            force=True,
-        )
-        self._mngr.wait_until_finished()
+        try:
+            self._mngr.save(
+                step,
+                args=ocp.args.Composite(
+                    state=ocp.args.StandardSave(_flat(state)),
+                    policy=ocp.args.StandardSave(_flat(policy)),
+                    meta=ocp.args.JsonSave({"format": FORMAT_VERSION, **meta}),
+                ),
+                force=True,
+            )
+            self._mngr.wait_until_finished()
+        except Exception as err:  # orbax and tensorstore wrap OSError in several types
+            raise CheckpointError(f"cannot save checkpoint {step}: {first_line(err)}") from err
         return self.directory / str(step)
 
     def restore(self, abstract_state: Any, step: int | None = None) -> tuple[Any, dict[str, Any]]:
@@ -109,6 +115,35 @@ class Checkpointer:
         except Exception as err:  # orbax raises many types for mismatched trees
             raise CheckpointError(f"cannot restore {self.directory / str(step)}: {err}") from err
         return state, out["meta"]
+
+    def restore_newest(self, abstract_state: Any) -> tuple[Any, dict[str, Any], list[int]]:
+        """``(state, meta, unreadable)`` of the newest checkpoint that restores; ``unreadable``:
+        the newer steps that did not (newest first). ``CheckpointError`` when none restores."""
+        unreadable, last_err = [], None
+        for step in sorted(self._mngr.all_steps(), reverse=True):
+            try:
+                state, meta = self.restore(abstract_state, step)
+            except CheckpointError as err:
+                unreadable.append(step)
+                last_err = err
+                continue
+            return state, meta, unreadable
+        if last_err is None:
+            raise CheckpointError(f"no checkpoint in {self.directory}")
+        raise CheckpointError(f"no readable checkpoint in {self.directory}: {first_line(last_err)}")
+
+    def set_aside(self, step: int) -> Path:
+        """Move checkpoint ``step`` to ``RUN_DIR/checkpoints.unreadable/<step>[.n]``, so that a
+        resumed run can save that iteration again; returns the new path."""
+        dest = self.directory.parent / f"{CHECKPOINT_DIR}.unreadable" / str(step)
+        dest.parent.mkdir(exist_ok=True)
+        n = 0
+        while dest.exists():
+            n += 1
+            dest = dest.with_name(f"{step}.{n}")
+        shutil.move(self.directory / str(step), dest)
+        self._mngr.reload()
+        return dest
 
     def close(self) -> None:
         """Release the manager."""
