@@ -99,6 +99,10 @@ def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summar
     steps = round(summary["steps"] / len(episodes))
     mean = {**summary, "episode": "mean", "seed": None, "fell": falls, "steps": steps}
     print(_row(mean, _EPISODE_COLUMNS))
+    if any(e.get("cog_osc_in") is None for e in (*episodes, summary)):
+        print(f"-: no value; cog_osc_in counts only the steps after the {settings['settle_s']:g} s "
+              "settle (an episode that ended sooner has none), its mean only episodes that did "
+              "not fall")  # fmt: skip
 
 
 class _Video:
