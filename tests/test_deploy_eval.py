@@ -201,3 +201,15 @@ def test_video_file_is_written(spot_run, tmp_path):
     # 0.5 s at 50 Hz = 25 control steps; every 5th plus the reset frame.
     assert frames.shape == (6, 64, 96, 3)
     assert frames.std() > 5
+
+
+def test_table_explains_the_dash_of_a_short_episode(capsys):
+    bundle = type("Bundle", (), {"source": "ckpt", "iteration": None, "env_steps": None})()
+    settings = {"randomize": False, "seconds": 1.5, "settle_s": 2.0, "ctrl_dt": 0.02}
+    short = {"seed": 0, "steps": 75, "fell": False, "cog_osc_in": None, "cog_std_in": None}
+    eval_cli.print_table(bundle, settings, [short], {"falls": 0, "steps": 75, "cog_osc_in": None})
+    *_, dash_row, footnote = capsys.readouterr().out.splitlines()
+    assert " - " in dash_row and footnote.startswith("-: no value") and "2 s settle" in footnote
+    long = {**short, "steps": 150, "cog_osc_in": 0.1, "cog_std_in": 0.02}
+    eval_cli.print_table(bundle, settings, [long], {"falls": 0, "steps": 150, "cog_osc_in": 0.1})
+    assert "no value" not in capsys.readouterr().out
