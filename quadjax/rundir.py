@@ -160,10 +160,11 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class Interrupts:
     """Context manager: while active, the first SIGINT / SIGTERM only sets ``signum``; a second
     one of the same kind falls back to the default action (the process ends at once). Outside
-    the main thread it installs nothing."""
+    the main thread, or with ``enabled=False``, it installs nothing."""
 
-    def __init__(self) -> None:
+    def __init__(self, enabled: bool = True) -> None:
         self.signum: int | None = None
+        self.enabled = enabled
         self._previous: dict[int, Any] = {}
 
     @property
@@ -183,6 +184,8 @@ class Interrupts:
         self.signum = signum
 
     def __enter__(self) -> Interrupts:
+        if not self.enabled:
+            return self
         try:
             for sig in SIGNALS:
                 self._previous[sig] = signal.signal(sig, self._handle)

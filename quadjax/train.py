@@ -274,8 +274,10 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
         return ckpt.save(step, state, {**meta, **info})
 
     # Signals are caught from here on, between jitted calls; before (during the compile) a signal
-    # ends the process at once and loses nothing that the last checkpoint does not hold.
-    with rundir.Interrupts() as interrupts:
+    # ends the process at once and loses nothing that the last checkpoint does not hold. Not in a
+    # multi-host run: a checkpoint is collective, and one signalled process cannot stop the others
+    # at the same iteration.
+    with rundir.Interrupts(enabled=jax.process_count() == 1) as interrupts:
         try:
             if lead:
                 writer = rundir.ScalarWriter(run_dir, purge_step=start * per_iter or None)
