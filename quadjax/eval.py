@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from quadjax import provenance
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy.load import LoadError, PolicyBundle, load
 from quadjax.deploy.perturb import PushConfig, parse_obs_noise
@@ -155,6 +156,10 @@ def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summar
     steps = round(summary["steps"] / len(episodes))
     mean = {**summary, "episode": "mean", "seed": None, "fell": falls, "steps": steps}
     print(_row(mean, _EPISODE_COLUMNS))
+    if any(e.get("cog_osc_in") is None for e in (*episodes, summary)):
+        print(f"-: no value; cog_osc_in counts only the steps after the {settings['settle_s']:g} s "
+              "settle (an episode that ended sooner has none), its mean only episodes that did "
+              "not fall")  # fmt: skip
 
 
 class _Video:
@@ -323,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         result["sweep"] = {"grid": ev.clean_json(dataclasses.asdict(grid)), "cells": cells}
     if args.json:
+        result["provenance"] = provenance.record()
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(ev.clean_json(result), indent=2) + "\n")
     return 0
