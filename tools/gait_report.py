@@ -49,6 +49,7 @@ COLUMNS = (
     ("ground_speed", "ground m/s", ".2f"),
     ("heading_drift_abs_deg", "abs heading deg", ".1f"),
     ("lateral_drift_abs_m", "abs lateral m", ".2f"),
+    ("lateral_drift_max_m", "max lateral m", ".2f"),
     ("cog_dev_in", "mean dCoG in", ".3f"),
     ("cog_osc_in", "CoG ptp in", ".3f"),
     ("cog_osc_stride_in", "stride ptp in", ".3f"),
@@ -74,7 +75,12 @@ def run_conditions(bundle, conditions=CONDITIONS) -> dict[str, dict]:
         with contextlib.redirect_stdout(io.StringIO()):
             eps = ev.evaluate(env, bundle.policy, episodes, SECONDS, seed=0)
         env.close()
-        out[cond] = ev.clean_json(ev.summarize(eps))
+        summary = ev.summarize(eps)
+        for key in ("lateral_drift_m", "heading_drift_deg"):  # the worst episode beside the mean
+            summary[key.replace("_m", "_max_m").replace("_deg", "_max_deg")] = max(
+                abs(e[key]) for e in eps
+            )
+        out[cond] = ev.clean_json(summary)
     return out
 
 
