@@ -133,18 +133,16 @@ def paper() -> RunConfig:
 
 
 def walker_env(env: EnvConfig | None = None) -> EnvConfig:
-    """The env options of the ``cpu`` and ``gpu`` presets beyond the paper (docs/gait.md chose
-    them by ablation; each is a deviation in docs/paper.md): a 1.2 m/s target speed (velocity
-    weight 0.5), heading,
-    lateral, vertical-velocity, roll/pitch and action-rate penalties, a fall penalty, projected
-    gravity, the previous action and foot contacts in the observation, up to one control step of
-    action latency and 0.5 m/s pushes every 4 s in training."""
+    """The env options of the ``cpu`` and ``gpu`` presets beyond the paper (chosen by the ablation
+    of docs/gait.md; each is a deviation in docs/paper.md): a 1.2 m/s target speed (``peak``
+    kernel, velocity weight 0.5), heading, lateral, vertical-velocity, roll/pitch and action-rate
+    penalties, a fall penalty, projected gravity, the previous action and foot contacts in the
+    observation, up to one control step of action latency and 0.5 m/s pushes every 4 s."""
     env = env or EnvConfig()
     rew = dataclasses.replace(
-        env.reward, velocity_weight=0.5, velocity_target=1.2, heading_weight=0.3,
-        lateral_velocity_weight=0.5,
-        vertical_velocity_weight=1.0, orientation_weight=1.0, action_rate_weight=0.01,
-        termination_penalty=5.0,
+        env.reward, velocity_weight=0.5, velocity_target=1.2, velocity_kernel="peak",
+        heading_weight=1.0, lateral_velocity_weight=2.0, vertical_velocity_weight=2.0,
+        orientation_weight=1.0, action_rate_weight=0.01, termination_penalty=5.0,
     )  # fmt: skip
     return dataclasses.replace(
         env, reward=rew, obs_extras=("projected_gravity", "last_action", "foot_contacts"),
@@ -152,8 +150,8 @@ def walker_env(env: EnvConfig | None = None) -> EnvConfig:
     )  # fmt: skip
 
 
-WALKER_STD = {"init_log_std": math.log(0.5), "std_min": 0.05, "std_max": 0.6}
-"""Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.5, stays in [0.05, 0.6]."""
+WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
+"""Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.3, stays in [0.05, 0.4]."""
 
 
 def cpu() -> RunConfig:

@@ -74,6 +74,7 @@ def test_velocity_target_cap_and_kernel():
     v = jnp.array([0.0, 0.6, 1.2, 2.4])
     np.testing.assert_allclose(reward.velocity_term(v), v)  # the paper: v itself
     np.testing.assert_allclose(reward.velocity_term(v, 1.2, "cap"), [0.0, 0.6, 1.2, 1.2])
+    np.testing.assert_allclose(reward.velocity_term(v, 1.2, "peak"), [0.0, 0.6, 1.2, 0.0])
     exp = reward.velocity_term(v, 1.2, "exp")
     np.testing.assert_allclose(exp[2], 1.2, rtol=1e-6)
     np.testing.assert_allclose(exp[1], 1.2 * math.exp(-1.0), rtol=1e-5)

@@ -12,7 +12,7 @@ from typing import Literal
 
 CogPenalty = Literal["exp", "quadratic"]
 TorqueTerm = Literal["normalized", "literal"]
-VelocityKernel = Literal["cap", "exp"]
+VelocityKernel = Literal["cap", "peak", "exp"]
 ObsExtra = Literal["projected_gravity", "last_action", "foot_contacts"]
 OBS_EXTRAS: tuple[str, ...] = ("projected_gravity", "last_action", "foot_contacts")
 """Optional observation fields, appended after the paper's 48 in this order."""
@@ -40,8 +40,9 @@ class RewardConfig:
     """0: the velocity term is v itself (the paper); > 0: a target speed, m/s, shaped by
     ``velocity_kernel``."""
     velocity_kernel: VelocityKernel = "cap"
-    """With a target v*: ``cap``: min(v, v*); ``exp``: v* · exp(−(v − v*)² / (v*/2)²), which
-    peaks at v* like the cap but also pays less for overshooting."""
+    """With a target v*: ``cap``: min(v, v*); ``peak``: v* − |v − v*| (as the cap below v*, and
+    overshooting pays less by as much); ``exp``: v* · exp(−(v − v*)² / (v*/2)²) (smooth, but
+    nearly flat at standstill)."""
     heading_weight: float = 0.0
     """Penalty weight on the heading error 1 − cos(yaw) ∈ [0, 2] (≈ yaw²/2 when small; yaw of the
     base about world z from the x axis, the direction it faces at reset)."""
@@ -61,8 +62,8 @@ class RewardConfig:
             raise ValueError(f"cog_penalty must be 'exp' or 'quadratic', got {self.cog_penalty!r}")
         if self.torque_term not in ("normalized", "literal"):
             raise ValueError(f"torque_term must be 'normalized' or 'literal': {self.torque_term!r}")
-        if self.velocity_kernel not in ("cap", "exp"):
-            raise ValueError(f"velocity_kernel must be 'cap' or 'exp': {self.velocity_kernel!r}")
+        if self.velocity_kernel not in ("cap", "peak", "exp"):
+            raise ValueError(f"velocity_kernel must be cap, peak or exp: {self.velocity_kernel!r}")
         if self.velocity_target < 0:
             raise ValueError(f"velocity_target must be >= 0 (0: off), got {self.velocity_target}")
         for name in SHAPING_WEIGHTS:

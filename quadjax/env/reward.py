@@ -53,13 +53,15 @@ def velocity_term(
     """Velocity term, m/s. [...] → [...].
 
     ``target`` 0: the forward velocity itself (the paper). ``target`` v* > 0: ``cap`` min(v, v*);
-    ``exp`` v* · exp(−(v − v*)² / (v*/2)²) (v* at v = v*, ≈ 0.37 v* half a target away).
+    ``peak`` v* − |v − v*|; ``exp`` v* · exp(−(v − v*)² / (v*/2)²) (≈ 0.37 v* half a target away).
     """
     v = jnp.asarray(forward_velocity)
     if target <= 0:
         return v
     if kernel == "cap":
         return jnp.minimum(v, target)
+    if kernel == "peak":
+        return target - jnp.abs(v - target)
     if kernel == "exp":
         return target * jnp.exp(-jnp.square((v - target) / (0.5 * target)))
     raise ValueError(f"unknown velocity kernel {kernel!r}")
