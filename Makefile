@@ -13,7 +13,7 @@ RUN_DIR ?= runs/$(PRESET)
 CKPT   ?= $(RUN_DIR)
 TRIALS ?= 50
 
-.PHONY: setup lock train eval test lint bench sweep mjcf clean
+.PHONY: setup lock gpu-wheels train eval test lint bench sweep mjcf clean
 
 setup: $(STAMP)
 
@@ -31,6 +31,11 @@ lock:
 	  --python-platform x86_64-manylinux_2_28 --generate-hashes --no-header -o locks/cpu-py311.txt
 	$(UV) pip compile pyproject.toml --python-version 3.12 --python-platform x86_64-manylinux_2_28 \
 	  --generate-hashes --no-header -c locks/gpu-constraints.txt -o locks/gpu-py312.txt
+
+# On a networked machine: the wheels the offline CUDA host lacks, at the GPU lock's versions and
+# hashes, into .whl/ (then `. tools/gpu_env.sh` on the host). Needs only python3 and pip.
+gpu-wheels:
+	tools/fetch_gpu_wheels.sh $(ARGS)
 
 train: $(STAMP)
 	$(PY) -m quadjax.train --preset $(PRESET) --run-dir $(RUN_DIR) $(if $(STEPS),--total-steps $(STEPS)) $(ARGS)
