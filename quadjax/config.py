@@ -156,9 +156,9 @@ WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
 
 def cpu() -> RunConfig:
     """Sized for ``make train`` on a 2-core CPU in at most 20 minutes: the paper's 1 M steps at 64
-    envs (measured on an idle 2-core machine: about 1.04 k env-steps/s on XLA:CPU's one thread,
-    17 min 50 s for the whole ``make train`` of a fresh clone; docs/results/cpu_preset), with the
-    walker options (``walker_env``, ``WALKER_STD``)."""
+    envs, with the walker options (``walker_env``, ``WALKER_STD``): about 1.2 k env-steps/s on
+    XLA:CPU's one thread, 17 min 25 s for the whole ``make train`` of a fresh clone beside another
+    training run (docs/results/cpu_preset)."""
     ppo = PPOConfig(num_envs=64, unroll_length=64, total_steps=1_000_000, num_epochs=4,
                     minibatch_size=1024, iterations_per_call=5, **WALKER_STD)  # fmt: skip
     return RunConfig(env=walker_env(), ppo=ppo,
