@@ -276,6 +276,7 @@ def test_video_file_is_written(spot_run, tmp_path):
 def test_table_explains_the_dash_of_a_short_episode(capsys):
     bundle = type("Bundle", (), {"source": "ckpt", "iteration": None, "env_steps": None})()
     settings = {"randomize": False, "seconds": 1.5, "settle_s": 2.0, "ctrl_dt": 0.02}
+    settings.update(latency_steps=0, motor_strength=1.0, obs_noise=0.0, push=None)
     short = {"seed": 0, "steps": 75, "fell": False, "cog_osc_in": None, "cog_std_in": None}
     eval_cli.print_table(bundle, settings, [short], {"falls": 0, "steps": 75, "cog_osc_in": None})
     *_, dash_row, footnote = capsys.readouterr().out.splitlines()
