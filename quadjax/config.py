@@ -127,11 +127,6 @@ def _dashed(dotted: str) -> str:
 # ---------------------------------------------------------------------------------------- PRESETS
 
 
-def paper() -> RunConfig:
-    """The paper's protocol: 25 envs, 1 M steps, minibatch 64, Adam 3e-4, 48-200-100 networks."""
-    return RunConfig(ppo=PPOConfig(), loop=LoopConfig(checkpoint_every=25, log_every=10))
-
-
 def walker_env(env: EnvConfig | None = None) -> EnvConfig:
     """The env options of the ``cpu`` and ``gpu`` presets beyond the paper (chosen by the ablation
     of docs/gait.md; each is a deviation in docs/paper.md): a 1.2 m/s target speed (``peak``
@@ -152,6 +147,12 @@ def walker_env(env: EnvConfig | None = None) -> EnvConfig:
 
 WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
 """Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.3, stays in [0.05, 0.4]."""
+
+
+def paper() -> RunConfig:
+    """The paper's protocol: 25 envs, 1 M steps, minibatch 64, Adam 3e-4, 48-200-100 networks, with
+    the bounded exploration of ``WALKER_STD`` (the paper states no policy σ; docs/paper.md 4.6)."""
+    return RunConfig(ppo=PPOConfig(**WALKER_STD), loop=LoopConfig(checkpoint_every=25, log_every=10))
 
 
 def cpu() -> RunConfig:
