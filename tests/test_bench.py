@@ -6,7 +6,6 @@ the tests; most of its time is XLA compilation.
 
 import json
 import math
-import os
 import subprocess
 import sys
 
@@ -27,12 +26,12 @@ TINY = ["--num-envs", "4", "--unroll-length", "4", "--num-minibatches", "2", "--
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
     """One tiny bench run in a subprocess, with XLA's backend optimizations off to compile faster
-    (the figures are then meaningless, only their presence and sign are checked)."""
+    (the suite's XLA_FLAGS, tests/conftest.py: the figures are then meaningless, only their presence
+    and sign are checked)."""
     path = tmp_path_factory.mktemp("bench") / "bench.json"
-    env = {**os.environ, "XLA_FLAGS": "--xla_backend_optimization_level=0"}
     argv = [*TINY, "--json", str(path), "--compare", "auto_reset=false"]
-    proc = subprocess.run([sys.executable, "-m", "quadjax.bench", *argv], env=env,
-                          capture_output=True, text=True, timeout=1500)  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "quadjax.bench", *argv], capture_output=True,
+                          text=True, timeout=1500)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "trainer / Brax PPO" in proc.stdout
     return json.loads(path.read_text())
