@@ -8,7 +8,8 @@ which inherits the environment):
 - One persistent JAX compilation cache per session: a program compiled once, in this process, a CLI
   child or a re-created closure with the same HLO, is loaded instead of compiled again.
 
-Then importing quadjax applies the XLA:CPU deadlock guard (platform.py).
+Then importing quadjax applies the XLA:CPU deadlock guard (platform.py), which keeps every process
+on one XLA:CPU thread: the second core is used by BACKGROUND runs instead (below).
 
 Timeouts (pyproject.toml): the signal method fails the one test that runs too long; a hang that
 keeps the signal from ever being handled ends the run at twice the timeout.
@@ -16,8 +17,11 @@ keeps the signal from ever being handled ends the run at twice the timeout.
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 import threading
+from pathlib import Path
 
 import pytest
 
@@ -42,10 +46,15 @@ deadlock in C++): end the run with every thread's stack, as the thread method do
 _HARD_TIMER = pytest.StashKey[threading.Timer]()
 
 
+def _end_hung_run(item, settings) -> None:
+    _BACKGROUND.stop()
+    pytest_timeout.timeout_timer(item, settings)  # dumps the stacks, then os._exit(1)
+
+
 @pytest.hookimpl
 def pytest_timeout_set_timer(item, settings):
     hard = settings._replace(timeout=HARD_FACTOR * settings.timeout)
-    timer = threading.Timer(hard.timeout, pytest_timeout.timeout_timer, (item, hard))
+    timer = threading.Timer(hard.timeout, _end_hung_run, (item, hard))
     timer.daemon = True
     timer.start()
     item.stash[_HARD_TIMER] = timer
@@ -58,6 +67,126 @@ def pytest_timeout_cancel_timer(item):
         timer.cancel()
 
 
+# ------------------------------------------------------------------------------------- BACKGROUND
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Background:
+    """The long subprocess runs that tests check (a CLI training, the bench, the tiny experiment),
+    run one after another in a background thread from the end of collection on, on the core this
+    process leaves free, while this process runs the other tests.
+
+    A test module declares its runs in ``BACKGROUND = {name: make_run}``; ``make_run(directory)``
+    returns the keyword arguments of ``subprocess.run`` (``args`` and ``timeout`` required) for a
+    fresh directory. Tests read a run through a fixture that calls ``background.result(name)``,
+    which waits for it and gives ``(CompletedProcess, directory)``. Such modules, and the tests
+    that use ``spot_smoke_run``, run after all the others (by then, their runs have had the most
+    time), and the runs start in the order those tests come.
+    """
+
+    def __init__(self) -> None:
+        self._runs: dict[str, tuple[dict, Path]] = {}
+        self._done: dict[str, threading.Event] = {}
+        self._results: dict[str, subprocess.CompletedProcess | BaseException] = {}
+        self._proc: subprocess.Popen | None = None
+        self._stopped = False
+
+    def add(self, name: str, make_run) -> None:
+        if name not in self._runs:
+            directory = Path(tempfile.mkdtemp(prefix=f"quadjax-test-{name}-"))
+            self._runs[name] = (make_run(directory), directory)
+            self._done[name] = threading.Event()
+
+    def start(self) -> None:
+        if self._runs:
+            threading.Thread(target=self._lane, name="background runs", daemon=True).start()
+
+    def _lane(self) -> None:
+        for name, (kwargs, _) in self._runs.items():
+            self._results[name] = self._run(**kwargs)
+            self._done[name].set()
+
+    def _run(self, args, timeout, **kwargs) -> subprocess.CompletedProcess | BaseException:
+        if self._stopped:
+            return RuntimeError("the test session ended before this run started")
+        kwargs = {"stdout": subprocess.PIPE, "stderr": subprocess.PIPE, "text": True, **kwargs}
+        try:
+            with subprocess.Popen(args, **kwargs) as self._proc:
+                try:
+                    out, err = self._proc.communicate(timeout=timeout)
+                except subprocess.TimeoutExpired as exc:
+                    self._proc.kill()
+                    self._proc.communicate()
+                    return exc
+            return subprocess.CompletedProcess(args, self._proc.returncode, out, err)
+        except Exception as exc:  # handed to the test that reads the run
+            return exc
+
+    def result(self, name: str) -> tuple[subprocess.CompletedProcess, Path]:
+        if name not in self._runs:
+            raise KeyError(f"no background run {name!r} was started for the selected tests")
+        self._done[name].wait()
+        result = self._results[name]
+        if isinstance(result, BaseException):
+            raise result
+        return result, self._runs[name][1]
+
+    def stop(self) -> None:
+        self._stopped = True
+        if self._proc is not None and self._proc.poll() is None:
+            self._proc.kill()
+        for _, directory in self._runs.values():
+            shutil.rmtree(directory, ignore_errors=True)
+
+
+_BACKGROUND = Background()
+
+
+def _spot_smoke(directory: Path) -> dict:
+    """A smoke-preset training of the real Spot env (2 iterations) through the CLI."""
+    argv = [sys.executable, "-m", "quadjax.train", "--preset", "smoke", "--run-dir",
+            str(directory / "run")]  # fmt: skip
+    return {"args": argv, "cwd": ROOT, "timeout": 900}
+
+
+def _background_runs(item) -> dict:
+    runs = {"spot_smoke": _spot_smoke} if "spot_smoke_run" in item.fixturenames else {}
+    return {**runs, **getattr(item.module, "BACKGROUND", {})}
+
+
+def pytest_collection_modifyitems(items):
+    items.sort(key=lambda item: bool(_background_runs(item)))  # stable
+
+
+def pytest_collection_finish(session):
+    if session.config.option.collectonly:
+        return
+    for item in session.items:
+        for name, make_run in _background_runs(item).items():
+            _BACKGROUND.add(name, make_run)
+    _BACKGROUND.start()
+
+
+@pytest.fixture(scope="session")
+def background() -> Background:
+    return _BACKGROUND
+
+
+# --------------------------------------------------------------------------------------- FIXTURES
+
+
+@pytest.fixture(scope="session")
+def spot_smoke_run(background) -> Path:
+    """Run directory of one smoke-preset training of the real Spot env (2 iterations, through
+    ``python -m quadjax.train``), shared by every test that needs a Spot run or checkpoint
+    (read-only: copy it to change it)."""
+    proc, directory = background.result("spot_smoke")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return directory / "run"
+
+
 def pytest_unconfigure(config):
+    _BACKGROUND.stop()
     if _OWN_CACHE:
         shutil.rmtree(os.environ["JAX_COMPILATION_CACHE_DIR"], ignore_errors=True)

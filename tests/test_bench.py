@@ -1,13 +1,14 @@
 """``python -m quadjax.bench`` at a tiny size on CPU: every section runs, the JSON is complete.
 
 One bench run (raw, trainer, Brax PPO and one lever comparison on the real Spot env) is shared by
-the tests; most of its time is XLA compilation.
+the tests; most of its time is XLA compilation, done in the background while the suite runs.
 """
 
 import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import jax
 import numpy as np
@@ -16,6 +17,7 @@ import pytest
 from quadjax.bench import measure, sections
 from quadjax.env.brax_env import device_put_replicated, ensure_brax_compat
 
+ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = ("device", "num_envs", "raw_env_steps_per_s", "trainer_env_steps_per_s",
             "brax_env_steps_per_s", "trainer_over_brax", "trainer_over_raw", "trainer_compile_s",
             "git_commit", "date")  # fmt: skip
@@ -23,18 +25,23 @@ TINY = ["--num-envs", "4", "--unroll-length", "4", "--num-minibatches", "2", "--
         "--iterations", "2"]  # fmt: skip
 
 
+def _bench_run(directory):
+    """One tiny bench run, with XLA's backend optimizations off to compile faster (the suite's
+    XLA_FLAGS, tests/conftest.py): the figures are then meaningless, only their presence and sign
+    are checked."""
+    argv = [*TINY, "--json", str(directory / "bench.json"), "--compare", "auto_reset=false"]
+    return {"args": [sys.executable, "-m", "quadjax.bench", *argv], "cwd": ROOT, "timeout": 1500}
+
+
+BACKGROUND = {"bench": _bench_run}  # runs while the rest of the suite does (tests/conftest.py)
+
+
 @pytest.fixture(scope="module")
-def result(tmp_path_factory):
-    """One tiny bench run in a subprocess, with XLA's backend optimizations off to compile faster
-    (the suite's XLA_FLAGS, tests/conftest.py: the figures are then meaningless, only their presence
-    and sign are checked)."""
-    path = tmp_path_factory.mktemp("bench") / "bench.json"
-    argv = [*TINY, "--json", str(path), "--compare", "auto_reset=false"]
-    proc = subprocess.run([sys.executable, "-m", "quadjax.bench", *argv], capture_output=True,
-                          text=True, timeout=1500)  # fmt: skip
+def result(background):
+    proc, directory = background.result("bench")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "trainer / Brax PPO" in proc.stdout
-    return json.loads(path.read_text())
+    return json.loads((directory / "bench.json").read_text())
 
 
 @pytest.mark.slow

@@ -1,7 +1,7 @@
 """``python -m quadjax.eval`` and ``quadjax.export`` on checkpoints trained in the test session.
 
-One smoke-preset run of the real Spot env gives the checkpoint (its training iteration compiles in
-about two minutes on CPU); a point-mass run gives a checkpoint of the wrong task.
+The session's smoke-preset run of the real Spot env (``spot_smoke_run``, tests/conftest.py) gives
+the checkpoint; a point-mass run gives a checkpoint of the wrong task.
 """
 
 import json
@@ -25,10 +25,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def spot_run(tmp_path_factory):
-    run_dir = tmp_path_factory.mktemp("spot_smoke")
-    assert train_main(["--preset", "smoke", "--run-dir", str(run_dir), "--overwrite"]) == 0
-    return run_dir
+def spot_run(spot_smoke_run):
+    return spot_smoke_run
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 import sys
 import textwrap
 
@@ -63,12 +62,18 @@ SCRIPT = textwrap.dedent(
 )
 
 
-@pytest.fixture(scope="module")
-def runs() -> dict[str, dict]:
+def _runs(directory) -> dict:
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=4"
     env = dict(os.environ, JAX_PLATFORMS="cpu", XLA_FLAGS=flags.strip())
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    return {"args": [sys.executable, "-c", SCRIPT], "env": env, "timeout": 300}
+
+
+BACKGROUND = {"distributed": _runs}  # runs while the rest of the suite does (tests/conftest.py)
+
+
+@pytest.fixture(scope="module")
+def runs(background) -> dict[str, dict]:
+    proc, _ = background.result("distributed")
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout)
 

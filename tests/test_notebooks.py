@@ -2,11 +2,13 @@
 (four Spot trainings of 10 iterations, plain-MuJoCo evaluations), its result files, then every
 notebook in ``experiments/`` executed with papermill on those files.
 
-Cost on 2 idle cores: about 3 minutes, nearly all of it the XLA compilation of the four trainings.
+Cost: about 4 minutes of one core, nearly all of it the XLA compilation of the four trainings; the
+run is a background run of the session (tests/conftest.py), done while the other tests run.
 """
 
 import gzip
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -19,14 +21,23 @@ NOTEBOOKS = sorted((ROOT / "experiments").glob("0*.ipynb"))
 FILES = ("optimizers.json", "training_metrics.json", "ablation.json", "deployment.json")
 
 
-@pytest.fixture(scope="module")
-def tiny(tmp_path_factory):
-    """Result directory of one tiny run of every experiment (shared by the tests below)."""
-    base = tmp_path_factory.mktemp("tiny")
+def _tiny_run(base):
+    """One tiny run of every experiment, its results in ``base / "results"``; its trainings take
+    the cores that this test process leaves free."""
     argv = [sys.executable, "-m", "quadjax.experiments", "all", "--scale", "tiny",
             "--out", str(base / "results"), "--runs-dir", str(base / "runs"),
-            "--cache-dir", str(base / "jax_cache")]  # fmt: skip
-    proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=1700)
+            "--cache-dir", str(base / "jax_cache"),
+            "--jobs", str(max(1, (os.cpu_count() or 2) - 1))]  # fmt: skip
+    return {"args": argv, "cwd": ROOT, "timeout": 1700}
+
+
+BACKGROUND = {"tiny": _tiny_run}  # runs while the rest of the suite does (tests/conftest.py)
+
+
+@pytest.fixture(scope="module")
+def tiny(background):
+    """Result directory of the tiny run (shared by the tests below)."""
+    proc, base = background.result("tiny")
     assert proc.returncode == 0, proc.stderr[-4000:]
     return base / "results"
 

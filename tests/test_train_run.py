@@ -1,7 +1,8 @@
 """The training runner end to end on CPU: artifacts, exact resume, SIGKILL, NaN guard, exit codes.
 
 Most runs use the toy point-mass task (same env contract, compiles in seconds); one short run uses
-the real Spot env.
+the real Spot env (the session's ``spot_smoke_run``, tests/conftest.py, also evaluated by
+tests/test_deploy_eval.py).
 """
 
 import json
@@ -195,13 +196,12 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
 
 
 @pytest.mark.slow
-def test_short_spot_run_writes_every_artifact(tmp_path):
-    assert main(["--preset", "smoke", "--run-dir", str(tmp_path)]) == 0
+def test_short_spot_run_writes_every_artifact(spot_smoke_run):
     for name in ("config.json", "metrics.jsonl", "metrics.png", "summary.json"):
-        assert (tmp_path / name).is_file(), name
-    rs = rows(tmp_path)
+        assert (spot_smoke_run / name).is_file(), name
+    rs = rows(spot_smoke_run)
     assert len(rs) == 2 and all(r[name] is not None for r in rs for name in REQUIRED)
-    config, policy, _ = checkpoint.load_policy(tmp_path)
+    config, policy, _ = checkpoint.load_policy(spot_smoke_run)
     assert config.task == "spot"
     action = np.asarray(policy(np.zeros((3, 48), np.float32)))
     assert action.shape == (3, 12) and np.all(np.abs(action) <= 1.0)
