@@ -13,7 +13,7 @@ from quadjax.env import EnvConfig, SpotEnv, randomize
 from quadjax.env.obs import OBS_SLICES
 from quadjax.env.spot import METRIC_NAMES
 
-N = 64
+N = 16  # envs of the compiled batch: a batch, and cheap to step 200 times unoptimized (conftest.py)
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +60,7 @@ def test_reset_state(env, start):
     assert len(np.unique(np.asarray(start.params.ground_friction))) == N
 
 
-def test_200_random_steps_over_64_envs_stay_finite(env, vstep, start):
+def test_200_random_steps_over_16_envs_stay_finite(env, vstep, start):
     rng = np.random.default_rng(0)
     state, ended = start, 0
     for _ in range(200):
