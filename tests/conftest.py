@@ -82,7 +82,8 @@ class Background:
     fresh directory. Tests read a run through a fixture that calls ``background.result(name)``,
     which waits for it and gives ``(CompletedProcess, directory)``. Such modules, and the tests
     that use ``spot_smoke_run``, run after all the others (by then, their runs have had the most
-    time), and the runs start in the order those tests come.
+    time), and the runs start in the order those tests come (a module may set ``BACKGROUND_LAST =
+    True`` to come after the others).
     """
 
     def __init__(self) -> None:
@@ -156,7 +157,10 @@ def _background_runs(item) -> dict:
 
 
 def pytest_collection_modifyitems(items):
-    items.sort(key=lambda item: bool(_background_runs(item)))  # stable
+    # Stable: readers of background runs last, those of a module with ``BACKGROUND_LAST`` (whose
+    # readers have nothing to do after their run) after the others, so its run goes last too.
+    items.sort(key=lambda item: (bool(_background_runs(item)),
+                                 getattr(item.module, "BACKGROUND_LAST", False)))  # fmt: skip
 
 
 def pytest_collection_finish(session):

@@ -2,7 +2,6 @@
 
 import json
 import os
-import subprocess
 import sys
 import tarfile
 from pathlib import Path
@@ -14,12 +13,21 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 
-def test_tiny_gpu_run_writes_at_most_eight_flat_files(tmp_path):
+def _tiny_gpu_run(directory):
+    """tools/gpu_run.sh --tiny with two vmapped seeds, bench and scaling left out."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
                GPU_RUN_SKIP="bench scaling", GPU_SEEDS="2")  # fmt: skip
-    out = tmp_path / "out"
-    proc = subprocess.run(["bash", str(ROOT / "tools/gpu_run.sh"), str(out), "--tiny"], env=env,
-                          capture_output=True, text=True, timeout=600)  # fmt: skip
+    argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
+    return {"args": argv, "env": env, "timeout": 600}
+
+
+BACKGROUND = {"tiny_gpu_run": _tiny_gpu_run}  # runs while the rest of the suite does (conftest.py)
+BACKGROUND_LAST = True  # the last background run: its one reader only checks files
+
+
+def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
+    proc, directory = background.result("tiny_gpu_run")
+    out = directory / "out"
     assert proc.returncode == 0, proc.stderr[-2000:]
     files = sorted(p.name for p in out.iterdir())
     assert len(files) <= 8 and all((out / f).is_file() for f in files), files
