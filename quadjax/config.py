@@ -152,7 +152,9 @@ WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
 def paper() -> RunConfig:
     """The paper's protocol: 25 envs, 1 M steps, minibatch 64, Adam 3e-4, 48-200-100 networks, with
     the bounded exploration of ``WALKER_STD`` (the paper states no policy σ; docs/paper.md 4.6)."""
-    return RunConfig(ppo=PPOConfig(**WALKER_STD), loop=LoopConfig(checkpoint_every=25, log_every=10))
+    return RunConfig(
+        ppo=PPOConfig(**WALKER_STD), loop=LoopConfig(checkpoint_every=25, log_every=10)
+    )
 
 
 def cpu() -> RunConfig:
