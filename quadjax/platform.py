@@ -64,6 +64,12 @@ def apply_cpu_thread_fix() -> bool:
     return True
 
 
+FAST_COMPILE_XLA_FLAGS = ("--xla_backend_optimization_level=0",
+                          "--xla_llvm_disable_expensive_passes=true")  # fmt: skip
+"""``XLA_FLAGS`` for programs whose compilation, not their running, is the cost (the tiny experiment
+scale, the test suite): unoptimized XLA:CPU code compiles in about two-thirds of the CPU time."""
+
+
 # ---------------------------------------------------------------------------------------- VERSIONS
 
 KNOWN_BAD = (((3, 17), (4, 1), "MjModel has no attribute geom_solmix"),)

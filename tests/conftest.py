@@ -3,13 +3,14 @@
 Compiles, not runs, dominate the suite on a CPU, so before JAX starts (and for every subprocess,
 which inherits the environment):
 
-- XLA:CPU compiles without backend optimizations (FAST_COMPILE), as the tiny experiment scale does
-  (quadjax/experiments/plan.py); measured on tests/test_env_spot.py: 30 % less CPU time.
+- XLA:CPU compiles without backend optimizations (``quadjax.platform.FAST_COMPILE_XLA_FLAGS``, as
+  the tiny experiment scale does); measured on tests/test_env_spot.py: 30 % less CPU time.
 - One persistent JAX compilation cache per session: a program compiled once, in this process, a CLI
   child or a re-created closure with the same HLO, is loaded instead of compiled again.
 
-Then importing quadjax applies the XLA:CPU deadlock guard (platform.py), which keeps every process
-on one XLA:CPU thread: the second core is used by BACKGROUND runs instead (below).
+Importing quadjax (which imports no JAX) applies the XLA:CPU deadlock guard (platform.py), which
+keeps every process on one XLA:CPU thread: the second core is used by BACKGROUND runs instead
+(below).
 
 Timeouts (pyproject.toml): the signal method fails the one test that runs too long; a hang that
 keeps the signal from ever being handled ends the run at twice the timeout.
@@ -25,9 +26,13 @@ from pathlib import Path
 
 import pytest
 
-FAST_COMPILE = ("--xla_backend_optimization_level=0", "--xla_llvm_disable_expensive_passes=true")
+import quadjax  # noqa: F401  (imports no JAX; must precede any JAX computation)
+from quadjax.platform import FAST_COMPILE_XLA_FLAGS
+
 # A user's XLA_FLAGS come after these and win.
-os.environ["XLA_FLAGS"] = " ".join([*FAST_COMPILE, os.environ.get("XLA_FLAGS", "")]).strip()
+os.environ["XLA_FLAGS"] = " ".join(
+    [*FAST_COMPILE_XLA_FLAGS, os.environ.get("XLA_FLAGS", "")]
+).strip()
 
 _OWN_CACHE = "JAX_COMPILATION_CACHE_DIR" not in os.environ
 if _OWN_CACHE:  # a developer's own (persistent) cache dir is used as given
@@ -35,8 +40,6 @@ if _OWN_CACHE:  # a developer's own (persistent) cache dir is used as given
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 
 import pytest_timeout  # noqa: E402
-
-import quadjax  # noqa: E402,F401  (must precede any JAX computation)
 
 # --------------------------------------------------------------------------------------- TIMEOUTS
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from quadjax import config as run_config
+from quadjax import platform
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,12 +153,9 @@ SCALES: dict[str, Scale] = {
         frame_time_s=0.4,
         frame_size=(160, 120),
         extra_runs=("nodr",),
-        # Compilation dominates seconds of training: unoptimized CPU code compiles in about
-        # two-thirds of the CPU time, and runs fast enough for 10 iterations.
-        cpu_xla_flags=(
-            "--xla_backend_optimization_level=0",
-            "--xla_llvm_disable_expensive_passes=true",
-        ),
+        # Compilation dominates seconds of training; unoptimized code runs fast enough for 10
+        # iterations.
+        cpu_xla_flags=platform.FAST_COMPILE_XLA_FLAGS,
     ),
 }
 """``full``: the paper preset (25 envs, 1 M steps, Adam 3e-4), 5 seeds, the evaluation protocol of
