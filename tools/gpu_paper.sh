@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The paper preset's five configurations on one GPU, in one command (docs/paper.md section 6).
+#
+#   tools/gpu_paper.sh OUT_DIR [--tiny]
+#
+# Trains adam, sgd, quadratic, nodr and adam_lr3e-3 (5 vmapped seeds each, the same seeds as on
+# the CPU) all at once on the one GPU, through the experiments runner
+# (python -m quadjax.experiments train --scale full), under a deadline (GPU_PAPER_DEADLINE_S, 480 s)
+# at which unfinished runs checkpoint and stop. Then packs each run: config, summary, metrics,
+# provenance, its log and every checkpoint's policy (no trainer state: the pack evaluates, it does
+# not resume). OUT_DIR gets 8 files, none in subfolders: card.txt, paper.log, summary.json and
+# paper_<run>.tgz for each run. Evaluate on the CPU: unpack into a runs directory, then
+#   python -m quadjax.experiments all --no-train --scale full --extra-runs nodr adam_lr3e-3 \
+#     --runs-dir DIR --out RESULTS
+# --tiny trains the tiny scale's runs instead (seconds on a CPU: tests/test_gpu_paper.py).
+set -uo pipefail
+out=${1:?usage: tools/gpu_paper.sh OUT_DIR [--tiny]}
+tiny=${2:-}
+mkdir -p "$out"
+out=$(cd "$out" && pwd)
+cd "$(dirname "$0")/.."
+export PYTHONUNBUFFERED=1
+export QUADJAX_COMMIT=${QUADJAX_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}
+deadline=${GPU_PAPER_DEADLINE_S:-480}
+scale=full
+[ "$tiny" = "--tiny" ] && scale=tiny
+t0=$(date +%s)
+. tools/gpu_setup.sh "$out"  # the carried wheels, PYTHONPATH, card.txt
+
+runs=/tmp/quadjax_paper
+rm -rf "$runs"
+timeout $(( deadline + 120 )) python3 -m quadjax.experiments train --scale "$scale" \
+  --extra-runs nodr adam_lr3e-3 --runs-dir "$runs" --train-deadline-s "$deadline" \
+  --cache-dir /tmp/quadjax_paper_cache > "$out/paper.log" 2>&1
+rc=$?
+cat "$out/paper.log"
+packed=()
+for name in adam sgd quadratic nodr adam_lr3e-3; do
+  [ -d "$runs/$name" ] || continue
+  tar czf "$out/paper_$name.tgz" --exclude=state --exclude='events.out*' -C "$runs" \
+    "$name" $([ -f "$runs/$name.log" ] && echo "$name.log") && packed+=("\"$name\"")
+done
+printf '{"commit": "%s", "card": "%s", "scale": "%s", "rc": %d, "wall_s": %d, "deadline_s": %d, "packed": [%s]}\n' \
+  "$QUADJAX_COMMIT" "$(sed -n 3p "$out/card.txt" | tr -d '"')" "$scale" "$rc" \
+  $(( $(date +%s) - t0 )) "$deadline" "$(IFS=,; echo "${packed[*]}")" > "$out/summary.json"
+cat "$out/summary.json"
+exit "$rc"
