@@ -6,13 +6,14 @@
 # Trains adam, sgd, quadratic, nodr and adam_lr3e-3 (5 vmapped seeds each, the same seeds as on
 # the CPU) all at once on the one GPU, through the experiments runner
 # (python -m quadjax.experiments train --scale full), under a deadline (GPU_PAPER_DEADLINE_S, 480 s)
-# at which unfinished runs checkpoint and stop. Then packs each run: config, summary, metrics,
-# provenance, its log and every checkpoint's policy (no trainer state: the pack evaluates, it does
-# not resume). OUT_DIR gets 8 files, none in subfolders: card.txt, paper.log, summary.json and
-# paper_<run>.tgz for each run. Evaluate on the CPU: unpack into a runs directory, then
+# at which unfinished runs checkpoint and stop (exit 1 then, as the runner's). Then packs each
+# run: config, summary, metrics, provenance, its log and every checkpoint's policy (no trainer
+# state: the pack evaluates, it does not resume). OUT_DIR gets 8 files, none in subfolders:
+# card.txt, paper.log, summary.json and paper_<run>.tgz for each run. Evaluate on the CPU: unpack into a runs directory, then
 #   python -m quadjax.experiments all --no-train --scale full --extra-runs nodr adam_lr3e-3 \
 #     --runs-dir DIR --out RESULTS
-# --tiny trains the tiny scale's runs instead (seconds on a CPU: tests/test_gpu_paper.py).
+# GPU_PAPER_RUNS sets the runs directory (/tmp/quadjax_paper). --tiny trains the tiny scale's
+# runs instead (minutes on a CPU; tests/test_gpu_run.py stops them early to check the plumbing).
 set -uo pipefail
 out=${1:?usage: tools/gpu_paper.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -27,11 +28,11 @@ scale=full
 t0=$(date +%s)
 . tools/gpu_setup.sh "$out"  # the carried wheels, PYTHONPATH, card.txt
 
-runs=/tmp/quadjax_paper
+runs=${GPU_PAPER_RUNS:-/tmp/quadjax_paper}
 rm -rf "$runs"
 timeout $(( deadline + 120 )) python3 -m quadjax.experiments train --scale "$scale" \
   --extra-runs nodr adam_lr3e-3 --runs-dir "$runs" --train-deadline-s "$deadline" \
-  --cache-dir /tmp/quadjax_paper_cache > "$out/paper.log" 2>&1
+  --cache-dir "$runs.cache" > "$out/paper.log" 2>&1
 rc=$?
 cat "$out/paper.log"
 packed=()
