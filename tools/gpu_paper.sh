@@ -9,7 +9,8 @@
 # at which unfinished runs checkpoint and stop (exit 1 then, as the runner's). Then packs each
 # run: config, summary, metrics, provenance, its log and every checkpoint's policy (no trainer
 # state: the pack evaluates, it does not resume). OUT_DIR gets 8 files, none in subfolders:
-# card.txt, paper.log, summary.json and paper_<run>.tgz for each run. Evaluate on the CPU: unpack into a runs directory, then
+# card.txt, paper.log, summary.json and paper_<run>.tgz for each run. Evaluate on the CPU: unpack
+# them into a runs directory, then
 #   python -m quadjax.experiments all --no-train --scale full --extra-runs nodr adam_lr3e-3 \
 #     --runs-dir DIR --out RESULTS
 # GPU_PAPER_RUNS sets the runs directory (/tmp/quadjax_paper). --tiny trains the tiny scale's
