@@ -178,8 +178,9 @@ print(f"W = {data['window_iterations']} iterations")""",
         "code",
         """\
 t3, paper, cmp = data["table3"], data["paper"], data["comparison"]
+names = [n for n in ("adam", "sgd", "adam_lr3e-3") if t3.get(n, {}).get("reward_sigma")]
 rows = []
-for name in ("adam", "sgd"):
+for name in names:  # adam_lr3e-3: Table 1's rate, when trained (--extra-runs adam_lr3e-3)
     t, run = t3[name], data["runs"][name]
     conv = t["convergence_step"]
     rows.append([
@@ -202,7 +203,7 @@ display(Markdown(
         "code",
         """\
 fig, axes = plt.subplots(1, 2, figsize=(13, 4.2))
-for name, color in (("adam", "C0"), ("sgd", "C3")):
+for name, color in zip(names, ("C0", "C3", "C2")[: len(names)], strict=True):
     curves = data["curves"][name]
     label = data["runs"][name]["label"]
     nb.plot_band(axes[0], curves["steps"], curves["reward_mean"], label, color)
@@ -221,7 +222,8 @@ fig.tight_layout()""",
     (
         "code",
         """\
-for name in ("adam", "sgd"):
+assert names[:2] == ["adam", "sgd"]
+for name in names:
     assert len(t3[name]["reward_sigma"]["values"]) == data["runs"][name]["seeds"]
     assert len(data["curves"][name]["reward_mean"]) == data["runs"][name]["seeds"]""",
     ),

@@ -163,6 +163,37 @@ def test_result_json_keeps_number_lists_on_one_line():
         reports.to_json({"x": float("nan")})
 
 
+def _metrics_only_run(runs_dir, name, level, seeds=5, iterations=20):
+    """A run dir with only ``metrics.jsonl``: reward ``level`` (+ seed / 100) every iteration."""
+    rows = [{"iteration": i, "env_steps": 3200 * i, "per_seed": {
+                 "reward_mean": [level + s / 100 for s in range(seeds)]}}
+            for i in range(1, iterations + 1)]  # fmt: skip
+    (runs_dir / "runs" / name).mkdir(parents=True)
+    text = "".join(json.dumps(r) + "\n" for r in rows)
+    (runs_dir / "runs" / name / "metrics.jsonl").write_text(text)
+
+
+def test_optimizers_report_adds_table_1_rate_only_when_asked_for(tmp_path):
+    full = plan.SCALES["full"]
+    for name, level in (("adam", 0.9), ("sgd", 0.2), ("adam_lr3e-3", 0.5)):
+        _metrics_only_run(tmp_path, name, level)
+
+    def report(names):
+        status = {n: runs.RunStatus(n, f"runs/{n}", "cmd", "stopped", True) for n in names}
+        ctx = reports.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
+        return reports.optimizers_tasks(ctx), reports.optimizers_report(ctx, {})
+
+    tasks, two = report(("adam", "sgd"))
+    assert set(two["table3"]) == {"adam", "sgd"} and not tasks  # no checkpoints: nothing to eval
+    _, three = report(("adam", "sgd", "adam_lr3e-3"))
+    assert list(three["table3"]) == ["adam", "sgd", "adam_lr3e-3"]
+    assert three["runs"]["adam_lr3e-3"]["config"]["ppo"]["learning_rate"] == 3e-3
+    assert three["table3"]["adam_lr3e-3"]["final_reward"]["mean"] == pytest.approx(0.52)
+    assert three["table3"]["adam_lr3e-3"]["final_eval"] == {"available": False}
+    assert three["comparison"] == two["comparison"]  # Adam vs SGD, as before
+    assert "adam_lr3e-3" in three["paper"]
+
+
 def test_best_seed_skips_diverged_seeds():
     from quadjax.experiments.deployment import best_seed
 

@@ -33,6 +33,7 @@ PAPER = {
     "table3": {
         "adam": {"sigma": 0.13, "convergence_steps": 400_000},
         "sgd": {"sigma": 0.41, "convergence_steps": "> 800000"},
+        "adam_lr3e-3": {"sigma": "–", "convergence_steps": "– (Table 1's rate; no Table 3 row)"},
         "sigma_reduction": 0.68,
         "unexplained_figure": 0.48,
     },
@@ -278,14 +279,20 @@ def with_provenance(ctx: Context, body: dict[str, Any]) -> dict[str, Any]:
 # ------------------------------------------------------------------------------------ OPTIMIZERS
 
 
+def _optimizer_runs(ctx: Context) -> tuple[str, ...]:
+    """Adam and SGD, and Adam at Table 1's lr 3e-3 when it was asked for (claim 13)."""
+    return ("adam", "sgd", *(("adam_lr3e-3",) if "adam_lr3e-3" in ctx.status else ()))
+
+
 def optimizers_tasks(ctx: Context) -> list[dict[str, Any]]:
-    return [t for name in ("adam", "sgd") for t in checkpoint_tasks(ctx, name, None)]
+    return [t for name in _optimizer_runs(ctx) for t in checkpoint_tasks(ctx, name, None)]
 
 
 def optimizers_report(ctx: Context, results) -> dict[str, Any]:
-    """Table 3 and Figure 3: Adam (lr 3e-4) vs SGD (lr 0.01)."""
+    """Table 3 and Figure 3: Adam (lr 3e-4) vs SGD (lr 0.01); with ``adam_lr3e-3``, Table 1's rate
+    as a third row."""
     table, curves_out = {}, {}
-    for name in ("adam", "sgd"):
+    for name in _optimizer_runs(ctx):
         curves = ctx.curves(name)
         if curves is None:
             table[name] = {"available": False}
@@ -312,7 +319,7 @@ def optimizers_report(ctx: Context, results) -> dict[str, Any]:
     return with_provenance(
         ctx,
         {
-            "runs": {n: run_block(ctx, n) for n in ("adam", "sgd") if n in ctx.status},
+            "runs": {n: run_block(ctx, n) for n in _optimizer_runs(ctx) if n in ctx.status},
             "window_iterations": ctx.scale.window,
             "table3": table,
             "comparison": comparison,
