@@ -264,7 +264,11 @@ display(Markdown(
     f"CoG oscillation, first → last milestone: **{nb.pct(osc['value'], osc['ci95'])}** lower "
     f"(paper: 87.5 %); CoG deviation: {nb.pct(dev['value'], dev['ci95'])} lower (paper: 2.0″ → "
     f"0.25″). Final policy loss {nb.fmt(claims['final_policy_loss'])} (paper −6.2e-4), "
-    f"final KL {nb.fmt(claims['final_kl'])} (paper 0.13)."))""",
+    f"final KL {nb.fmt(claims['final_kl'])} (paper 0.13)."))
+torque = claims.get("torque_variance_reduction") or {}
+display(Markdown(
+    f"Torque variance (plain MuJoCo, per-step mean |τ|, settled), first → last milestone: "
+    f"{nb.pct(torque.get('value'), torque.get('ci95'))} lower (paper: 32 %)."))""",
     ),
     (
         "code",

@@ -61,8 +61,10 @@ def test_episode_metrics_by_hand():
     assert m["distance_m"] == pytest.approx(1.2 - 0.05)
     assert m["reward_mean"] == pytest.approx(2.5) and m["return"] == pytest.approx(15.0)
     assert m["torque_mean_nm"] == pytest.approx(2.5)
+    assert m["torque_var_nm2"] == pytest.approx(np.var([4.0, 5.0]))  # the settled steps' means
     short = ev.episode_metrics(trace, 0.0, False, ctrl_dt=0.1, settle_s=2.0)
     assert short["cog_osc_in"] is None and short["cog_std_in"] is None
+    assert short["torque_var_nm2"] is None
 
 
 def test_summary_counts_falls_and_skips_missing():

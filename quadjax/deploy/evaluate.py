@@ -24,15 +24,17 @@ foot_slip           mean horizontal speed of feet in contact (touch > 5 N), sett
 reward_mean         mean per-step reward (the training reward function)
 return              sum of the per-step rewards
 torque_mean_nm      mean over steps and the 12 joints of |actuator force|, N·m
+torque_var_nm2      variance over the settled steps of the per-step mean |actuator force| over the
+                    12 joints, (N·m)² (the paper's "torque variance", §3)
 ==================  =========================================================================
 
 COM samples are taken after each control step at t = k · ctrl_dt, k = 1 … steps; a fallen
 episode's figures cover what was simulated up to the fall. The summary counts ``falls`` and adds
-``survival_rate`` and total ``steps``; it averages the CoG gait figures (``cog_osc_in``,
-``cog_std_in``, ``cog_osc_stride_in``) over the episodes that did not fall (and lasted past the
-settle) and reports the same figures of the fallen episodes as ``<key>_fallen``; every other
-metric is averaged over all episodes, the drifts also as means of their magnitudes
-(``heading_drift_abs_deg``, ``lateral_drift_abs_m``).
+``survival_rate`` and total ``steps``; it averages the settled gait figures (``cog_osc_in``,
+``cog_std_in``, ``cog_osc_stride_in``, ``torque_var_nm2``) over the episodes that did not fall
+(and lasted past the settle) and reports the same figures of the fallen episodes as
+``<key>_fallen``; every other metric is averaged over all episodes, the drifts also as means of
+their magnitudes (``heading_drift_abs_deg``, ``lateral_drift_abs_m``).
 """
 
 from __future__ import annotations
@@ -56,15 +58,16 @@ EPISODE_KEYS: tuple[str, ...] = (
     "seed", "steps", "duration_s", "fell", "cog_osc_in", "cog_std_in", "cog_dev_in",
     "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
     "cog_osc_stride_in", "com_vz_rms", "ground_speed", "lateral_drift_m", "heading_drift_deg",
-    "foot_slip",
+    "foot_slip", "torque_var_nm2",
 )  # fmt: skip
 _CORE_KEYS = (
     "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "forward_velocity", "distance_m",
     "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms", "ground_speed",
-    "lateral_drift_m", "heading_drift_deg", "foot_slip",
+    "lateral_drift_m", "heading_drift_deg", "foot_slip", "torque_var_nm2",
 )  # fmt: skip
-_GAIT_KEYS = ("cog_osc_in", "cog_std_in", "cog_osc_stride_in")
-"""CoG figures averaged over the surviving episodes (``<key>_fallen``: over the fallen ones)."""
+_GAIT_KEYS = ("cog_osc_in", "cog_std_in", "cog_osc_stride_in", "torque_var_nm2")
+"""Settled gait figures averaged over the surviving episodes (``<key>_fallen``: over the fallen
+ones)."""
 _ABS_KEYS = {"heading_drift_abs_deg": "heading_drift_deg", "lateral_drift_abs_m": "lateral_drift_m"}
 SUMMARY_KEYS: tuple[str, ...] = (
     "episodes", "falls", "survival_rate", "steps", *_CORE_KEYS, *_ABS_KEYS,
@@ -123,6 +126,8 @@ def episode_metrics(
     osc = float(np.ptp(heights)) / INCH if heights.size else None
     std = float(np.std(heights)) / INCH if heights.size else None
     torque = np.mean(np.stack(trace.abs_torque_nm)) if steps else None
+    per_step_torque = np.mean(np.stack(trace.abs_torque_nm), axis=1) if steps else np.zeros(0)
+    settled_torque = gait.settled(per_step_torque, ctrl_dt, settle_s)
     vel_xy = gait.settled(np.reshape(trace.base_vel_xy, (steps, 2)), ctrl_dt, settle_s)
     feet = (np.reshape(getattr(trace, f), (steps, -1)) for f in ("foot_speed_m_s", "foot_force_n"))
     speed, force = (gait.settled(f, ctrl_dt, settle_s) for f in feet)
@@ -144,6 +149,7 @@ def episode_metrics(
         "lateral_drift_m": (trace.base_y_m[-1] - start_y_m) if steps else 0.0,
         "heading_drift_deg": gait.heading_drift_deg([start_yaw_rad, *trace.yaw_rad]),
         "foot_slip": gait.foot_slip(speed, force),
+        "torque_var_nm2": float(np.var(settled_torque)) if settled_torque.size else None,
     }
 
 

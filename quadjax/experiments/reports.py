@@ -42,6 +42,7 @@ PAPER = {
         "cog_reduction": 0.875,
         "final_policy_loss": -6.2e-4,
         "final_kl": 0.13,
+        "torque_variance_reduction": 0.32,
     },
     "transfer_rate": 0.92,
 }
@@ -62,6 +63,8 @@ DEFINITIONS = {
     "episodes, nominal physics)",
     "cog_osc_in": "peak-to-peak whole-body COM height, inches, over t ∈ (2 s, end] of each eval "
     "episode that did not fall, mean over those episodes",
+    "torque_var_nm2": "variance over t ∈ (2 s, end] of the per-step mean |actuator force| of the "
+    "12 joints, (N·m)², per eval episode that did not fall, mean over those episodes",
     "transfer_rate": "fraction of plain-MuJoCo episodes with Table 2 physics (re-drawn per "
     "episode) and gyro noise that reach the time limit without a fall",
     "ci95": "half-width t(0.975, S − 1) · sd / √S over the S seeds",
@@ -248,6 +251,7 @@ def checkpoint_eval(ctx: Context, name: str, milestone: int | None, results) -> 
                 "survival_rate",
                 "reward_mean",
                 "distance_m",
+                "torque_var_nm2",
             )
         },
         "falls": int(sum(s["falls"] for s in done)),
@@ -376,6 +380,7 @@ def metrics_report(ctx: Context, results) -> dict[str, Any]:
     claims = {
         "cog_oscillation_reduction": paired_reduction("cog_osc_in"),
         "cog_deviation_reduction": paired_reduction("cog_dev_in"),
+        "torque_variance_reduction": paired_reduction("torque_var_nm2"),
         "cog_dev_in_first_last": [first.get("cog_dev_in"), last.get("cog_dev_in")],
         "final_policy_loss": rows[-1]["policy_loss"],
         "final_kl": rows[-1]["kl"],
