@@ -451,7 +451,14 @@ for penalty in ("exp", "quadratic"):
 display(Markdown(nb.markdown_table(
     ["penalty", *(h for _, h in metrics), "eval CoG dev (in)", "eval CoG osc (in)", "eval falls",
      "eval velocity (m/s)", "convergence step"], rows)))
-print(data["note"])""",
+print(data["note"])
+comparison = data.get("comparison", {})
+rows = [[key, nb.fmt(c["difference"]),
+         "–" if c["ci95"] is None else f"[{nb.fmt(c['ci95'][0])}, {nb.fmt(c['ci95'][1])}]"]
+        for key, c in comparison.items()]
+if rows:
+    display(Markdown(data["comparison_note"] + ":"))
+    display(Markdown(nb.markdown_table(["metric", "quadratic − exp", "95 % interval"], rows)))""",
     ),
     (
         "code",

@@ -163,10 +163,10 @@ def test_result_json_keeps_number_lists_on_one_line():
         reports.to_json({"x": float("nan")})
 
 
-def _metrics_only_run(runs_dir, name, level, seeds=5, iterations=20):
-    """A run dir with only ``metrics.jsonl``: reward ``level`` (+ seed / 100) every iteration."""
+def _metrics_only_run(runs_dir, name, level, metrics=("reward_mean",), seeds=5, iterations=20):
+    """A run dir with only ``metrics.jsonl``: each metric ``level`` + seed / 100, every step."""
     rows = [{"iteration": i, "env_steps": 3200 * i, "per_seed": {
-                 "reward_mean": [level + s / 100 for s in range(seeds)]}}
+                 m: [level + s / 100 for s in range(seeds)] for m in metrics}}
             for i in range(1, iterations + 1)]  # fmt: skip
     (runs_dir / "runs" / name).mkdir(parents=True)
     text = "".join(json.dumps(r) + "\n" for r in rows)
@@ -192,6 +192,21 @@ def test_optimizers_report_adds_table_1_rate_only_when_asked_for(tmp_path):
     assert three["table3"]["adam_lr3e-3"]["final_eval"] == {"available": False}
     assert three["comparison"] == two["comparison"]  # Adam vs SGD, as before
     assert "adam_lr3e-3" in three["paper"]
+
+
+def test_ablation_report_gives_quadratic_minus_exp_with_an_interval(tmp_path):
+    full = plan.SCALES["full"]
+    _metrics_only_run(tmp_path, "adam", 0.4, metrics=reports.ABLATION_METRICS)
+    _metrics_only_run(tmp_path, "quadratic", 0.3, metrics=reports.ABLATION_METRICS)
+    names = ("adam", "quadratic")
+    status = {n: runs.RunStatus(n, f"runs/{n}", "cmd", "stopped", True) for n in names}
+    ctx = reports.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
+    report = reports.ablation_report(ctx, {})
+    cog = report["comparison"]["training.cog_dev_in"]
+    assert cog["difference"] == pytest.approx(-0.1)  # quadratic − exp
+    low, high = cog["ci95"]
+    assert low < -0.1 < high and high - low < 0.05  # the seeds' spread (0.04) is shared
+    assert not any(k.startswith("eval.") for k in report["comparison"])  # nothing evaluated
 
 
 def test_best_seed_skips_diverged_seeds():

@@ -191,6 +191,11 @@ def mean_ratio_reduction(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     return 1.0 - np.mean(after, axis=-1) / np.mean(before, axis=-1)
 
 
+def mean_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """mean(b) − mean(a) over the last axis."""
+    return np.mean(b, axis=-1) - np.mean(a, axis=-1)
+
+
 def reduction(before: float | None, after: float | None) -> float | None:
     """1 − after / before (the paper's "% lower"), None when undefined."""
     if before is None or after is None or before == 0:

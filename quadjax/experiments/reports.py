@@ -407,6 +407,7 @@ def ablation_tasks(ctx: Context) -> list[dict[str, Any]]:
 
 ABLATION_METRICS = ("cog_dev_in", "forward_velocity", "termination_rate", "episode_length",
                     "reward_mean")  # fmt: skip
+ABLATION_EVAL = ("cog_dev_in", "cog_osc_in", "forward_velocity", "survival_rate", "torque_var_nm2")
 
 
 def ablation_report(ctx: Context, results) -> dict[str, Any]:
@@ -430,6 +431,18 @@ def ablation_report(ctx: Context, results) -> dict[str, Any]:
             "final_eval": checkpoint_eval(ctx, name, None, results),
         }
         curves_out[penalty] = curve_block(curves, ABLATION_METRICS)
+    comparison = {}
+    if all(table[p].get("run") for p in ("exp", "quadratic")):
+        pairs = {f"training.{m}": lambda t, m=m: t["training_final"][m] for m in ABLATION_METRICS}
+        pairs |= {f"eval.{m}": lambda t, m=m: t["final_eval"].get(m) for m in ABLATION_EVAL}
+        for key, get in pairs.items():
+            exp, quad = get(table["exp"]), get(table["quadratic"])
+            if not (exp and quad) or exp["mean"] is None or quad["mean"] is None:
+                continue
+            comparison[key] = {
+                "difference": quad["mean"] - exp["mean"],
+                "ci95": an.bootstrap_ci([exp["values"], quad["values"]], an.mean_difference),
+            }
     return with_provenance(
         ctx,
         {
@@ -437,6 +450,9 @@ def ablation_report(ctx: Context, results) -> dict[str, Any]:
             "note": "the reward's value means different things under the two penalties; compare "
             "CoG, velocity, falls and the plain-MuJoCo eval",
             "table": table,
+            "comparison": comparison,
+            "comparison_note": "quadratic − exp, mean over seeds, with a bootstrap 95 % interval "
+            "(the seeds resampled independently in each run)",
             "curves": curves_out,
         },
     )
