@@ -356,7 +356,20 @@ for key in ("dr", "nodr"):
 display(Markdown(nb.markdown_table(
     ["policy", "survival, nominal", "transfer rate (Table 2 physics)", "CoG osc (in), randomized",
      "velocity (m/s), randomized", "mean survival, sweep"], rows)))
-print(f"paper's sim-to-real figure: {data['paper']['transfer_rate']}")""",
+print(f"paper's sim-to-real figure: {data['paper']['transfer_rate']}")
+by_seed = data.get("transfer_by_seed", {})
+rows = [[data["runs"][name]["label"], nb.fmt(b["transfer_rate"]), nb.fmt(b["forward_velocity"]),
+         nb.fmt(b["cog_osc_in"])] for name, b in by_seed.items() if name in data["runs"]]
+if rows:
+    n = next(iter(by_seed.values()))["episodes_per_seed"]
+    display(Markdown(f"Every seed's final policy, {n} Table 2-randomized episodes each (the same "
+                     "episodes for every policy); mean ± 95 % interval over seeds:"))
+    display(Markdown(nb.markdown_table(
+        ["policy", "transfer rate", "velocity (m/s)", "CoG osc (in)"], rows)))
+if "dr_minus_nodr" in by_seed:
+    d = by_seed["dr_minus_nodr"]
+    print(f"transfer rate, with − without training-time randomization: {nb.fmt(d['difference'])}"
+          f" (bootstrap 95 % interval {d['ci95']})")""",
     ),
     (
         "code",

@@ -75,6 +75,11 @@ def test_tiny_experiment_writes_every_result_file(tiny):
     assert dep["nodr"]["label"].endswith("no domain randomization")
     assert dep["dr"]["randomized"]["episodes"] == 3 and len(dep["dr"]["sweep"]) == 4
     assert len(dep["trace"]["time_s"]) == 150  # 3 s at 50 Hz, no fall at 10 iterations
+    for run in ("adam", "nodr"):  # every seed's final policy, one randomized episode each
+        assert dep["transfer_by_seed"][run]["transfer_rate"]["n"] == 3
+    assert "difference" in dep["transfer_by_seed"]["dr_minus_nodr"]
+    t4_torque = [row["eval"]["torque_var_nm2"]["n"] for row in t4["table4"]]
+    assert all(n >= 1 for n in t4_torque)  # seeds that stood past the 2 s settle
     for run in ("adam", "sgd", "quadratic", "nodr"):
         with gzip.open(tiny / "runs" / run / "metrics.jsonl.gz", "rt") as f:
             rows = [json.loads(line) for line in f]

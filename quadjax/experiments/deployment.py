@@ -4,7 +4,9 @@ The best policy of a run is its seed with the highest final level s_f of ``rewar
 (docs/paper.md 4.7), at the newest checkpoint. For the paper's configuration (``adam``) and the same
 one trained without domain randomization (``nodr``): the eval table (nominal physics), the transfer
 rate (Table 2 physics re-drawn per episode) and the robustness sweep; for ``adam`` also one
-episode's CoG trace and one rendered frame.
+episode's CoG trace and one rendered frame. Every seed's final policy also runs the same
+randomized episodes, so the two configurations' transfer rates compare over seeds, not only
+between their best seeds.
 """
 
 from __future__ import annotations
@@ -72,6 +74,41 @@ def _sweep_tasks(ctx: Context, name: str, seed_index: int, path: Path) -> list[d
     ]
 
 
+def _seed_transfer_tasks(ctx: Context, name: str) -> list[dict]:
+    """Every seed's final policy on the same ``seed_transfer_episodes`` randomized episodes."""
+    found = ctx.final_checkpoint(name) if ctx.curves(name) is not None else None
+    if found is None:
+        return []
+    s = ctx.scale
+    return [
+        tasks_lib.eval_task(
+            f"seed_transfer/{name}/{k}",
+            found[1],
+            k,
+            s.seed_transfer_episodes,
+            s.episode_s,
+            seed=30_000,
+            randomize=True,
+        )
+        for k in range(s.num_seeds)
+    ]
+
+
+def _seed_transfer(ctx: Context, name: str, results) -> dict[str, Any]:
+    """Per-seed transfer rate and velocity of ``_seed_transfer_tasks``, over seeds."""
+    summaries = [
+        results.get(f"seed_transfer/{name}/{k}", {}).get("result", {}).get("summary")
+        for k in range(ctx.scale.num_seeds)
+    ]
+    get = lambda key: [None if s is None else s[key] for s in summaries]  # noqa: E731
+    return {
+        "episodes_per_seed": ctx.scale.seed_transfer_episodes,
+        "transfer_rate": an.estimate(get("survival_rate")).as_dict(),
+        "forward_velocity": an.estimate(get("forward_velocity")).as_dict(),
+        "cog_osc_in": an.estimate(get("cog_osc_in")).as_dict(),
+    }
+
+
 FRAME_PNG = "deployment_frame.png"
 
 
@@ -93,6 +130,9 @@ def deployment_tasks(ctx: Context) -> list[dict[str, Any]]:
         k, path = best
         out.append(tasks_lib.eval_task("deploy/nodr", path, k, s.deploy_episodes, s.episode_s))
         out += _transfer_chunks(ctx, "nodr", k, path) + _sweep_tasks(ctx, "nodr", k, path)
+    for name in ("adam", "nodr"):
+        if name in ctx.status:
+            out += _seed_transfer_tasks(ctx, name)
     return out
 
 
@@ -147,6 +187,14 @@ def deployment_report(ctx: Context, results) -> dict[str, Any]:
     trace = results.get("trace/adam", {})
     frame = results.get("frame/adam", {})
     s = ctx.scale
+    by_seed = {n: _seed_transfer(ctx, n, results) for n in ("adam", "nodr") if n in ctx.status}
+    rates = [by_seed[n]["transfer_rate"]["values"] for n in ("nodr", "adam") if n in by_seed]
+    if len(rates) == 2 and all(any(v is not None for v in r) for r in rates):
+        by_seed["dr_minus_nodr"] = {
+            "difference": by_seed["adam"]["transfer_rate"]["mean"]
+            - by_seed["nodr"]["transfer_rate"]["mean"],
+            "ci95": an.bootstrap_ci(rates, an.mean_difference),
+        }
     frame_out = (
         {"png": FRAME_PNG, **{k: v for k, v in frame["result"].items() if k != "png"}}
         if "result" in frame
@@ -160,6 +208,7 @@ def deployment_report(ctx: Context, results) -> dict[str, Any]:
                 "episode_s": s.episode_s,
                 "deploy_episodes": s.deploy_episodes,
                 "transfer_episodes": s.transfer_episodes,
+                "seed_transfer_episodes": s.seed_transfer_episodes,
                 "sweep_episodes": s.sweep_episodes,
                 "sweep_grid": {
                     "ground_friction": s.sweep_friction,
@@ -169,6 +218,7 @@ def deployment_report(ctx: Context, results) -> dict[str, Any]:
             },
             "dr": _policy_block(ctx, "adam", results),
             "nodr": _policy_block(ctx, "nodr", results),
+            "transfer_by_seed": by_seed,
             "trace": trace.get("result", {"error": trace.get("error", "not run")}),
             "frame": frame_out,
             "paper": {"transfer_rate": PAPER["transfer_rate"]},

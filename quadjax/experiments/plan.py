@@ -40,6 +40,8 @@ class Scale:
     """Nominal-physics episodes of the best policy (the eval table)."""
     transfer_episodes: int = 100
     """Table 2-randomized episodes of the best policies (the transfer rate)."""
+    seed_transfer_episodes: int = 20
+    """Table 2-randomized episodes of every seed's final policy (the transfer rate over seeds)."""
     sweep_friction: tuple[float, ...] = (0.3, 0.6, 1.0, 1.5)
     sweep_mass: tuple[float, ...] = (0.8, 1.0, 1.25)
     sweep_push_n: tuple[float, ...] = (0.0, 50.0, 100.0, 200.0)
@@ -146,6 +148,7 @@ SCALES: dict[str, Scale] = {
         episode_s=3.0,
         deploy_episodes=2,
         transfer_episodes=3,
+        seed_transfer_episodes=1,
         sweep_friction=(0.6, 1.0),
         sweep_mass=(1.0,),
         sweep_push_n=(0.0, 100.0),
