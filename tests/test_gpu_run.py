@@ -23,10 +23,11 @@ def _tiny_gpu_run(directory):
 
 
 def _tiny_gpu_paper(directory):
-    """tools/gpu_paper.sh --tiny with a deadline that stops the runs early: the plumbing (setup,
-    deadline, one pack per run, summary), not the training, which test_experiments.py checks."""
+    """tools/gpu_paper.sh --tiny, one run at a time, stopped at a 10 s deadline: the plumbing
+    (setup, deadline, one pack per run, summary), not the training (tests/test_notebooks.py)."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_PAPER_DEADLINE_S="20", GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
+               GPU_PAPER_DEADLINE_S="10", GPU_PAPER_JOBS="1",
+               GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
     argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(directory / "out"), "--tiny"]
     return {"args": argv, "env": env, "timeout": 600}
 
@@ -63,7 +64,7 @@ def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(background)
     assert len(files) <= 8 and all((out / f).is_file() for f in files), files
     assert {"card.txt", "paper.log", "summary.json"} <= set(files)
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["scale"] == "tiny" and summary["deadline_s"] == 20
+    assert summary["scale"] == "tiny" and summary["deadline_s"] == 10
     assert proc.returncode == summary["rc"] == 1, proc.stderr[-2000:]  # the runs did not finish
     assert summary["packed"] and all(f"paper_{name}.tgz" in files for name in summary["packed"])
     log = (out / "paper.log").read_text()

@@ -13,8 +13,9 @@
 # them into a runs directory, then
 #   python -m quadjax.experiments all --no-train --scale full --extra-runs nodr adam_lr3e-3 \
 #     --runs-dir DIR --out RESULTS
-# GPU_PAPER_RUNS sets the runs directory (/tmp/quadjax_paper). --tiny trains the tiny scale's
-# runs instead (minutes on a CPU; tests/test_gpu_run.py stops them early to check the plumbing).
+# GPU_PAPER_RUNS sets the runs directory (/tmp/quadjax_paper), GPU_PAPER_JOBS the runs at once
+# (all). --tiny trains the tiny scale's runs instead (minutes on a CPU; tests/test_gpu_run.py
+# stops them early to check the plumbing).
 set -uo pipefail
 out=${1:?usage: tools/gpu_paper.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -33,7 +34,7 @@ runs=${GPU_PAPER_RUNS:-/tmp/quadjax_paper}
 rm -rf "$runs"
 timeout $(( deadline + 120 )) python3 -m quadjax.experiments train --scale "$scale" \
   --extra-runs nodr adam_lr3e-3 --runs-dir "$runs" --train-deadline-s "$deadline" \
-  --cache-dir "$runs.cache" > "$out/paper.log" 2>&1
+  --cache-dir "$runs.cache" ${GPU_PAPER_JOBS:+--jobs "$GPU_PAPER_JOBS"} > "$out/paper.log" 2>&1
 rc=$?
 cat "$out/paper.log"
 packed=()
