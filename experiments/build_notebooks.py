@@ -369,7 +369,7 @@ if rows:
 if "dr_minus_nodr" in by_seed:
     d = by_seed["dr_minus_nodr"]
     print(f"transfer rate, with − without training-time randomization: {nb.fmt(d['difference'])}"
-          f" (bootstrap 95 % interval {d['ci95']})")""",
+          f" (bootstrap 95 % interval [{nb.fmt(d['ci95'][0])}, {nb.fmt(d['ci95'][1])}])")""",
     ),
     (
         "code",
