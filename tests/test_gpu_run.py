@@ -3,6 +3,7 @@ packing and output limits."""
 
 import json
 import os
+import subprocess
 import sys
 import tarfile
 from pathlib import Path
@@ -22,19 +23,35 @@ def _tiny_gpu_run(directory):
     return {"args": argv, "env": env, "timeout": 600}
 
 
-def _tiny_gpu_paper(directory):
+BACKGROUND = {"tiny_gpu_run": _tiny_gpu_run}  # runs while the rest of the suite does (conftest.py)
+BACKGROUND_LAST = True  # the last background run: its one reader only checks files
+
+
+def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(tmp_path):
     """tools/gpu_paper.sh --tiny, one run at a time, stopped at a 10 s deadline: the plumbing
-    (setup, deadline, one pack per run, summary), not the training (tests/test_notebooks.py)."""
+    (setup, deadline, one pack per run, summary), not the training (tests/test_notebooks.py). In
+    this process, not the background lane: the lane is the suite's critical path, and this test
+    runs while the lane's last run does."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
                GPU_PAPER_DEADLINE_S="10", GPU_PAPER_JOBS="1",
-               GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
-    argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(directory / "out"), "--tiny"]
-    return {"args": argv, "env": env, "timeout": 600}
-
-
-# Both run while the rest of the suite does (conftest.py).
-BACKGROUND = {"tiny_gpu_run": _tiny_gpu_run, "tiny_gpu_paper": _tiny_gpu_paper}
-BACKGROUND_LAST = True  # the last background run: its one reader only checks files
+               GPU_PAPER_RUNS=str(tmp_path / "runs"))  # fmt: skip
+    argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(tmp_path / "out"), "--tiny"]
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
+    out = tmp_path / "out"
+    files = sorted(p.name for p in out.iterdir())
+    assert len(files) <= 8 and all((out / f).is_file() for f in files), files
+    assert {"card.txt", "paper.log", "summary.json"} <= set(files)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scale"] == "tiny" and summary["deadline_s"] == 10
+    assert proc.returncode == summary["rc"] == 1, proc.stderr[-2000:]  # the runs did not finish
+    assert summary["packed"] and all(f"paper_{name}.tgz" in files for name in summary["packed"])
+    log = (out / "paper.log").read_text()
+    assert "stopped at the deadline" in log or "not started, out of time" in log
+    name = summary["packed"][0]
+    with tarfile.open(out / f"paper_{name}.tgz") as tar:
+        names = tar.getnames()
+    assert name in names and f"{name}.log" in names, names  # the run dir and its log
+    assert not any("/state" in n for n in names)
 
 
 def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
@@ -55,22 +72,3 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     assert any(n.endswith("metrics.jsonl") for n in names)
     assert not any("/state" in n for n in names)  # env states stay behind: the policy is enough
     assert "no GPU" in (out / "card.txt").read_text()
-
-
-def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(background):
-    proc, directory = background.result("tiny_gpu_paper")
-    out = directory / "out"
-    files = sorted(p.name for p in out.iterdir())
-    assert len(files) <= 8 and all((out / f).is_file() for f in files), files
-    assert {"card.txt", "paper.log", "summary.json"} <= set(files)
-    summary = json.loads((out / "summary.json").read_text())
-    assert summary["scale"] == "tiny" and summary["deadline_s"] == 10
-    assert proc.returncode == summary["rc"] == 1, proc.stderr[-2000:]  # the runs did not finish
-    assert summary["packed"] and all(f"paper_{name}.tgz" in files for name in summary["packed"])
-    log = (out / "paper.log").read_text()
-    assert "stopped at the deadline" in log or "not started, out of time" in log
-    name = summary["packed"][0]
-    with tarfile.open(out / f"paper_{name}.tgz") as tar:
-        names = tar.getnames()
-    assert name in names and f"{name}.log" in names, names  # the run dir and its log
-    assert not any("/state" in n for n in names)
