@@ -19,7 +19,14 @@ import numpy as np
 from quadjax.experiments import analysis as an
 from quadjax.experiments import evaluation as tasks_lib
 from quadjax.experiments.plan import RUNS
-from quadjax.experiments.reports import PAPER, Context, run_block, with_provenance
+from quadjax.experiments.reports import (
+    PAPER,
+    Context,
+    run_block,
+    seed_difference,
+    seed_estimates,
+    with_provenance,
+)
 from quadjax.experiments.runs import Curves
 
 TRANSFER_CHUNK = 25
@@ -100,12 +107,12 @@ def _seed_transfer(ctx: Context, name: str, results) -> dict[str, Any]:
         results.get(f"seed_transfer/{name}/{k}", {}).get("result", {}).get("summary")
         for k in range(ctx.scale.num_seeds)
     ]
-    get = lambda key: [None if s is None else s[key] for s in summaries]  # noqa: E731
+    stats = seed_estimates(summaries, ("survival_rate", "forward_velocity", "cog_osc_in"))
     return {
         "episodes_per_seed": ctx.scale.seed_transfer_episodes,
-        "transfer_rate": an.estimate(get("survival_rate")).as_dict(),
-        "forward_velocity": an.estimate(get("forward_velocity")).as_dict(),
-        "cog_osc_in": an.estimate(get("cog_osc_in")).as_dict(),
+        "transfer_rate": stats["survival_rate"],
+        "forward_velocity": stats["forward_velocity"],
+        "cog_osc_in": stats["cog_osc_in"],
     }
 
 
@@ -188,13 +195,10 @@ def deployment_report(ctx: Context, results) -> dict[str, Any]:
     frame = results.get("frame/adam", {})
     s = ctx.scale
     by_seed = {n: _seed_transfer(ctx, n, results) for n in ("adam", "nodr") if n in ctx.status}
-    rates = [by_seed[n]["transfer_rate"]["values"] for n in ("nodr", "adam") if n in by_seed]
-    if len(rates) == 2 and all(any(v is not None for v in r) for r in rates):
-        by_seed["dr_minus_nodr"] = {
-            "difference": by_seed["adam"]["transfer_rate"]["mean"]
-            - by_seed["nodr"]["transfer_rate"]["mean"],
-            "ci95": an.bootstrap_ci(rates, an.mean_difference),
-        }
+    rates = [by_seed.get(n, {}).get("transfer_rate") for n in ("nodr", "adam")]
+    found = seed_difference(*rates)
+    if found is not None:
+        by_seed["dr_minus_nodr"] = found
     frame_out = (
         {"png": FRAME_PNG, **{k: v for k, v in frame["result"].items() if k != "png"}}
         if "result" in frame

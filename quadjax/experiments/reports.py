@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -218,6 +219,25 @@ def checkpoint_tasks(ctx: Context, name: str, milestone: int | None) -> list[dic
     ]
 
 
+def seed_estimates(summaries: list[dict | None], keys: Sequence[str]) -> dict[str, Any]:
+    """``key -> Estimate.as_dict()`` over the seeds' eval summaries (None: a seed without one)."""
+    return {
+        key: an.estimate([None if s is None else s.get(key) for s in summaries]).as_dict()
+        for key in keys
+    }
+
+
+def seed_difference(a: dict[str, Any] | None, b: dict[str, Any] | None) -> dict[str, Any] | None:
+    """``b − a`` of two seed estimates (``Estimate.as_dict``) with a bootstrap 95 % interval, the
+    seeds of each resampled independently; None if either has no value."""
+    if not (a and b) or a["mean"] is None or b["mean"] is None:
+        return None
+    return {
+        "difference": b["mean"] - a["mean"],
+        "ci95": an.bootstrap_ci([a["values"], b["values"]], an.mean_difference),
+    }
+
+
 def checkpoint_eval(ctx: Context, name: str, milestone: int | None, results) -> dict[str, Any]:
     """Seed statistics of the plain-MuJoCo eval at one checkpoint (see ``checkpoint_tasks``)."""
     found = (
@@ -234,26 +254,15 @@ def checkpoint_eval(ctx: Context, name: str, milestone: int | None, results) -> 
         summaries.append(item.get("result", {}).get("summary"))
         if "error" in item:
             errors.append(item["error"].strip().splitlines()[-1])
-    get = lambda key: [None if s is None else s.get(key) for s in summaries]  # noqa: E731
     done = [s for s in summaries if s is not None]
+    keys = ("cog_dev_in", "cog_osc_in", "cog_std_in", "forward_velocity", "survival_rate",
+            "reward_mean", "distance_m", "torque_var_nm2")  # fmt: skip
     return {
         "available": True,
         "env_steps": steps,
         "episodes_per_seed": ctx.scale.checkpoint_episodes,
         "seconds": ctx.scale.episode_s,
-        **{
-            key: an.estimate(get(key)).as_dict()
-            for key in (
-                "cog_dev_in",
-                "cog_osc_in",
-                "cog_std_in",
-                "forward_velocity",
-                "survival_rate",
-                "reward_mean",
-                "distance_m",
-                "torque_var_nm2",
-            )
-        },
+        **seed_estimates(summaries, keys),
         "falls": int(sum(s["falls"] for s in done)),
         "episodes": int(sum(s["episodes"] for s in done)),
         "errors": errors,
@@ -436,13 +445,9 @@ def ablation_report(ctx: Context, results) -> dict[str, Any]:
         pairs = {f"training.{m}": lambda t, m=m: t["training_final"][m] for m in ABLATION_METRICS}
         pairs |= {f"eval.{m}": lambda t, m=m: t["final_eval"].get(m) for m in ABLATION_EVAL}
         for key, get in pairs.items():
-            exp, quad = get(table["exp"]), get(table["quadratic"])
-            if not (exp and quad) or exp["mean"] is None or quad["mean"] is None:
-                continue
-            comparison[key] = {
-                "difference": quad["mean"] - exp["mean"],
-                "ci95": an.bootstrap_ci([exp["values"], quad["values"]], an.mean_difference),
-            }
+            found = seed_difference(get(table["exp"]), get(table["quadratic"]))
+            if found is not None:
+                comparison[key] = found
     return with_provenance(
         ctx,
         {
