@@ -19,16 +19,11 @@
 set -uo pipefail
 out=${1:?usage: tools/gpu_paper.sh OUT_DIR [--tiny]}
 tiny=${2:-}
-mkdir -p "$out"
-out=$(cd "$out" && pwd)
-cd "$(dirname "$0")/.."
-export PYTHONUNBUFFERED=1
-export QUADJAX_COMMIT=${QUADJAX_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}
+t0=$(date +%s)
+. "$(dirname "$0")/gpu_setup.sh" "$out"  # absolute out, repo root, wheels, card.txt
 deadline=${GPU_PAPER_DEADLINE_S:-480}
 scale=full
 [ "$tiny" = "--tiny" ] && scale=tiny
-t0=$(date +%s)
-. tools/gpu_setup.sh "$out"  # the carried wheels, PYTHONPATH, card.txt
 
 runs=${GPU_PAPER_RUNS:-/tmp/quadjax_paper}
 rm -rf "$runs"

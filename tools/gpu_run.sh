@@ -16,16 +16,10 @@
 set -uo pipefail
 out=${1:?usage: tools/gpu_run.sh OUT_DIR [--tiny]}
 tiny=${2:-}
-mkdir -p "$out"
-out=$(cd "$out" && pwd)
-cd "$(dirname "$0")/.."
-export PYTHONUNBUFFERED=1
-export QUADJAX_COMMIT=${QUADJAX_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}
-budget=${GPU_RUN_BUDGET_S:-540}
 t0=$(date +%s)
+. "$(dirname "$0")/gpu_setup.sh" "$out"  # absolute out, repo root, wheels, card.txt
+budget=${GPU_RUN_BUDGET_S:-540}
 steps=()
-
-. tools/gpu_setup.sh "$out"  # the carried wheels, PYTHONPATH, card.txt
 
 # step NAME DEADLINE_S LOG COMMAND...: runs under `timeout`, records rc and wall in summary.json.
 step() {
