@@ -1,5 +1,6 @@
-"""The MJX env's options beyond the paper: observation extras, action latency, training pushes
-and shaping rewards, on one compiled step of an env that has them all on."""
+"""The MJX env's options beyond the paper: observation extras, action latency, training pushes,
+shaping rewards and the margins (motor strength, payload, torque headroom), on one compiled step
+of an env that has them all on."""
 
 import jax
 import jax.numpy as jnp
@@ -8,16 +9,19 @@ import pytest
 
 from quadjax.env import EnvConfig, SpotEnv
 from quadjax.env import obs as obs_lib
-from quadjax.env.config import RewardConfig
+from quadjax.env.config import RandomizeConfig, RewardConfig
 
 EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
 
 
 @pytest.fixture(scope="module")
 def env():
-    reward = RewardConfig(heading_weight=1.0, action_rate_weight=0.1, termination_penalty=2.0)
+    reward = RewardConfig(heading_weight=1.0, action_rate_weight=0.1, termination_penalty=2.0,
+                          torque_headroom_weight=0.5)  # fmt: skip
+    margins = RandomizeConfig(motor_strength_range=(0.5, 0.6), payload_mass_range=(10.0, 12.0),
+                              payload_com_offset=0.02)  # fmt: skip
     config = EnvConfig(obs_extras=EXTRAS, action_latency_max=1, push_velocity=0.5,
-                       push_interval_s=0.02, reward=reward)  # fmt: skip
+                       push_interval_s=0.02, reward=reward, randomize=margins)  # fmt: skip
     return SpotEnv(config)
 
 
@@ -81,7 +85,27 @@ def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
     assert m["reward/heading"] <= 0.0 and m["reward/termination"] == 0.0
     paper = m["reward/cog"] + m["reward/velocity"] + m["reward/torque"]
     shaping = m["reward/heading"] + m["reward/action_rate"] + m["reward/termination"]
+    shaping += m["reward/torque_headroom"]
     assert float(s1.reward) == pytest.approx(paper + shaping, rel=1e-5, abs=1e-6)
+
+
+def test_weaker_motors_and_a_payload_reach_the_physics(env, step, start):
+    s, payload = float(start.params.motor_strength), np.asarray(start.params.payload)
+    assert 0.5 <= s <= 0.6 and 10.0 <= payload[0] <= 12.0 and np.abs(payload[1:]).max() <= 0.02
+    model = env.physics_model(start.params)
+    base = env.index.base_body_id
+    assert float(model.body_mass[base]) > env.mj_model.body_mass[base] + 9.9
+    # A full-scale action asks for more than the weakened limit: the force stops at S · limit.
+    s1 = step(start, jnp.ones(12))
+    force = np.abs(np.asarray(s1.next_obs[obs_lib.OBS_SLICES["joint_torque"]]))  # the transition's
+    limits = env.index.torque_limits
+    assert (force <= s * limits + 1e-3).all() and (force > 0.99 * s * limits).any()
+    expected = float(jnp.sum(jnp.square(jnp.maximum(force / (s * limits) - 0.8, 0) / 0.2)))
+    assert float(s1.metrics["reward/torque_headroom"]) == pytest.approx(-0.5 * expected, rel=1e-4)
+    # The margins are drawn again for every episode.
+    ended = start.replace(step=jnp.asarray(env.config.episode_length - 1, jnp.int32))
+    again = step(ended, jnp.zeros(12))
+    assert float(again.params.motor_strength) != s
 
 
 def test_a_new_episode_forgets_the_actions(env, step, start):

@@ -1,6 +1,7 @@
 """Domain randomization: empirical distributions match the spec; apply writes the right fields."""
 
 import copy
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -10,7 +11,7 @@ import pytest
 from mujoco import mjx
 
 from quadjax.env import randomize
-from quadjax.env.config import RandomizeConfig
+from quadjax.env.config import PAYLOAD_BOX_M, RandomizeConfig
 from quadjax.model import spot as spot_model
 
 N = 20_000
@@ -164,3 +165,90 @@ def test_apply_mujoco_matches_apply(setup, draws):
     expected = index.nominal_com_height + com - nominal
     assert float(params.com_height) == pytest.approx(expected, abs=1e-6)
     assert abs(com - nominal) > 1e-5
+
+
+# ---------------------------------------------------------------------------------------- MARGINS
+
+MARGINS = RandomizeConfig(motor_strength_range=(0.7, 1.1), payload_mass_range=(2.0, 14.0),
+                          payload_com_offset=0.05)  # fmt: skip
+
+
+def test_margins_are_off_by_default_and_keep_the_table2_stream(setup):
+    _, _, targets = setup
+    key = jax.random.PRNGKey(5)
+    plain = randomize.draw(key, RandomizeConfig(), targets)
+    assert plain.motor_strength is None and plain.payload is None
+    more = randomize.draw(key, MARGINS, targets)
+    for name in ("joint_friction_scale", "link_mass_scale", "ground_friction"):
+        np.testing.assert_array_equal(getattr(more, name), getattr(plain, name))
+    assert MARGINS.table2() == RandomizeConfig()
+    off = randomize.draw(key, dataclasses.replace(MARGINS, enabled=False), targets)
+    assert off.motor_strength is None and off.payload is None
+
+
+def test_margin_draws_are_uniform_in_their_ranges(setup):
+    _, _, targets = setup
+    keys = jax.random.split(jax.random.PRNGKey(2), 4000)
+    p = jax.vmap(lambda k: randomize.draw(k, MARGINS, targets))(keys)
+    s, payload = np.asarray(p.motor_strength), np.asarray(p.payload)
+    m, d = payload[:, 0], payload[:, 1:]
+    assert s.min() >= 0.7 and s.max() <= 1.1 and s.mean() == pytest.approx(0.9, abs=0.01)
+    assert m.min() >= 2.0 and m.max() <= 14.0 and m.mean() == pytest.approx(8.0, abs=0.2)
+    assert np.abs(d).max() <= 0.05 and np.abs(d).max() > 0.049
+    assert abs(np.corrcoef(s, m)[0, 1]) < 0.05
+    # A payload raises the standing COM height target when it sits above the whole-body COM.
+    high = np.asarray(p.com_height)[d[:, 2] > 0.04].mean()
+    low = np.asarray(p.com_height)[d[:, 2] < -0.04].mean()
+    assert high > low
+
+
+def test_motor_strength_scales_gains_and_limits_in_mjx_as_in_mujoco(setup):
+    model, index, targets = setup
+    params = randomize.nominal_params(targets).replace(motor_strength=jnp.asarray(0.75))
+    out = randomize.apply(mjx.put_model(model), params, targets)
+    plain = copy.deepcopy(model)
+    randomize.apply_mujoco(plain, model, params, targets)
+    ids = index.actuator_ids
+    np.testing.assert_allclose(out.actuator_gainprm[ids, 0], 0.75 * model.actuator_gainprm[ids, 0])
+    np.testing.assert_allclose(out.actuator_forcerange[ids], 0.75 * model.actuator_forcerange[ids])
+    for name in ("actuator_gainprm", "actuator_biasprm", "actuator_forcerange", "jnt_actfrcrange"):
+        np.testing.assert_allclose(getattr(out, name), getattr(plain, name), rtol=1e-6)
+    assert not np.allclose(plain.actuator_biasprm, model.actuator_biasprm)
+
+
+def test_payload_equals_a_welded_box_body(setup):
+    """The payload written into the base is, for the dynamics, a box body welded to it: the
+    joint-space inertia matrix at home matches one compiled with such a body (an offset along one
+    axis, where the diagonal inertia is exact)."""
+    model, index, targets = setup
+    mass, offset = 12.0, np.array([0.0, 0.04, 0.0])
+    payload = jnp.asarray([mass, *offset], jnp.float32)
+    params = randomize.nominal_params(targets).replace(payload=payload)
+    plain = copy.deepcopy(model)
+    randomize.apply_mujoco(plain, model, params, targets)
+
+    spec = mujoco.MjSpec.from_file(str(spot_model.SCENE_XML))
+    base = spec.body(model.body(index.base_body_id).name)
+    x, y, z = np.square(PAYLOAD_BOX_M)
+    base.add_body(pos=model.body_ipos[index.base_body_id] + offset, ipos=np.zeros(3),
+                  iquat=[1.0, 0.0, 0.0, 0.0], explicitinertial=True, mass=mass,
+                  inertia=mass * np.array([y + z, x + z, x + y]) / 12.0)  # fmt: skip
+    welded = spec.compile()
+    welded.opt.timestep = model.opt.timestep
+
+    def mass_matrix(m):
+        d = mujoco.MjData(m)
+        d.qpos[:] = index.home_qpos
+        mujoco.mj_forward(m, d)
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        return full, d.subtree_com[index.base_body_id].copy()
+
+    (m_ours, com_ours), (m_ref, com_ref) = mass_matrix(plain), mass_matrix(welded)
+    np.testing.assert_allclose(m_ours, m_ref, rtol=2e-5, atol=2e-6)
+    np.testing.assert_allclose(com_ours, com_ref, atol=1e-6)
+    assert plain.body_mass.sum() == pytest.approx(model.body_mass.sum() + mass)
+    # MJX writes the same numbers.
+    out = randomize.apply(mjx.put_model(model), params, targets)
+    for name in ("body_mass", "body_ipos", "body_inertia"):
+        np.testing.assert_allclose(getattr(out, name), getattr(plain, name), rtol=1e-6, atol=1e-7)

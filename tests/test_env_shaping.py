@@ -64,6 +64,30 @@ def test_velocity_orientation_action_rate_and_termination_terms():
     assert float(r) == pytest.approx(sum(float(v) for v in m.values()), rel=1e-6)
 
 
+def test_torque_headroom_term_by_hand():
+    limits = np.tile([45.0, 45.0, 115.0], 4)
+    torque = 0.5 * limits  # everything within 80 %: free
+    assert float(reward.torque_headroom_term(torque, limits, 0.8)) == 0.0
+    torque[0] = -45.0  # one joint saturated (either sign): 1
+    torque[2] = 0.9 * 115.0  # half-way into the band: 0.5² = 0.25
+    assert float(reward.torque_headroom_term(torque, limits, 0.8)) == pytest.approx(1.25)
+    r, m = _shaping_torque(torque, limits, torque_headroom_weight=0.4)
+    assert float(m["reward/torque_headroom"]) == pytest.approx(-0.5) and float(r) == float(
+        m["reward/torque_headroom"]
+    )
+    # The band starts where the config says.
+    r, _ = _shaping_torque(torque, limits, torque_headroom_weight=1.0, torque_headroom_fraction=0.5)
+    assert float(r) == pytest.approx(-(1.0 + ((0.9 - 0.5) / 0.5) ** 2))
+    with pytest.raises(ValueError, match="joint_torque"):
+        _shaping(torque_headroom_weight=1.0)
+
+
+def _shaping_torque(torque, limits, **weights):
+    quat, zeros = _quat_yaw(0.0), np.zeros(12)
+    return reward.shaping_reward(quat, np.zeros(3), zeros, zeros, 0.0, RewardConfig(**weights),
+                                 joint_torque=torque, torque_limits=limits)  # fmt: skip
+
+
 def test_no_shaping_by_default():
     r, m = _shaping(quat=_quat_yaw(1.0), vel=(0.0, 1.0, 1.0), term=1.0)
     assert m == {} and float(r) == 0.0
@@ -94,6 +118,8 @@ def test_velocity_target_cap_and_kernel():
         {"velocity_target": -0.5},
         {"velocity_kernel": "gauss"},
         {"termination_penalty": -2.0},
+        {"torque_headroom_weight": -1.0},
+        {"torque_headroom_fraction": 1.0},
     ],
 )
 def test_reward_config_rejects_bad_values(bad):

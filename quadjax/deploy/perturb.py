@@ -11,8 +11,11 @@ import math
 from collections.abc import Mapping
 from typing import Literal
 
-import mujoco
 import numpy as np
+
+from quadjax.env.randomize import scale_motors
+
+__all__ = ["ObsNoise", "PushConfig", "obs_noise_std", "parse_obs_noise", "scale_motors"]
 
 PushDirection = Literal["alternate", "random", "fixed"]
 
@@ -82,27 +85,6 @@ class PushConfig:
         else:
             angle = float(angles[k])
         return self.force_n * math.cos(angle), self.force_n * math.sin(angle)
-
-
-def scale_motors(
-    model: mujoco.MjModel, nominal: mujoco.MjModel, actuator_ids: np.ndarray, strength: float
-) -> None:
-    """Motors ``strength`` times as strong as nominal, written into ``model`` from ``nominal``.
-
-    The position servos compute τ = kp·(target − q) − kd·q̇, clipped to ±τ_max. A motor of
-    ``strength`` S delivers S·τ and saturates at S·τ_max (a torque constant, gearbox efficiency or
-    supply S times nominal), so kp (``gainprm[0]``), the affine bias terms (``biasprm[1:3]`` =
-    −kp, −kd), the actuator force range and the joint's actuator force range all scale by S. The
-    position targets, hence the policy's action mapping, are unchanged.
-    """
-    if not strength > 0:
-        raise ValueError(f"motor strength must be positive, got {strength}")
-    ids = np.asarray(actuator_ids)
-    joints = nominal.actuator_trnid[ids, 0]
-    model.actuator_gainprm[ids, 0] = strength * nominal.actuator_gainprm[ids, 0]
-    model.actuator_biasprm[ids, 1:3] = strength * nominal.actuator_biasprm[ids, 1:3]
-    model.actuator_forcerange[ids] = strength * nominal.actuator_forcerange[ids]
-    model.jnt_actfrcrange[joints] = strength * nominal.jnt_actfrcrange[joints]
 
 
 def obs_noise_std(spec: ObsNoise, slices: Mapping[str, slice], size: int) -> np.ndarray | None:

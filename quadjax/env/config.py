@@ -56,6 +56,12 @@ class RewardConfig:
     """Penalty weight on Σ (a_t − a_{t−1})² over the 12 actions (a in [−1, 1])."""
     termination_penalty: float = 0.0
     """Subtracted once on the step that ends in a fall."""
+    torque_headroom_weight: float = 0.0
+    """Penalty weight on torque beyond ``torque_headroom_fraction`` of each joint's limit:
+    Σ_j (max(0, |τ_j| / τ_max,j − f) / (1 − f))² over the 12 joints (each joint's share in [0, 1];
+    τ_max,j is the episode's limit, motor strength included)."""
+    torque_headroom_fraction: float = 0.8
+    """f of the torque-headroom penalty: the share of each joint's limit that costs nothing."""
 
     def __post_init__(self) -> None:
         if self.cog_penalty not in ("exp", "quadratic"):
@@ -69,6 +75,8 @@ class RewardConfig:
         for name in SHAPING_WEIGHTS:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} is a penalty weight and must be >= 0")
+        if not 0 <= self.torque_headroom_fraction < 1:
+            raise ValueError("torque_headroom_fraction must lie in [0, 1)")
 
     @property
     def weights(self) -> dict[str, float]:
@@ -93,6 +101,7 @@ SHAPING_WEIGHTS: dict[str, str] = {
     "orientation_weight": "orientation",
     "action_rate_weight": "action_rate",
     "termination_penalty": "termination",
+    "torque_headroom_weight": "torque_headroom",
 }
 """``RewardConfig`` weight field → shaping term name (logged as ``reward/<term>``)."""
 
@@ -114,14 +123,53 @@ class RandomizeConfig:
     gyro_noise_std: float = 0.05
     """Gaussian noise added to the observed gyro, rad/s."""
 
+    # Margins beyond Table 2 (docs/gait.md "Margins"); the defaults draw nothing.
+    motor_strength_range: tuple[float, float] = (1.0, 1.0)
+    """Actuator strength S ~ U[low, high] per episode: kp, kd and the force limits × S (as
+    ``python -m quadjax.eval --motor-strength``). (1, 1): off."""
+    payload_mass_range: tuple[float, float] = (0.0, 0.0)
+    """Payload on the base ~ U[low, high] kg per episode, a uniform box of ``PAYLOAD_BOX_M``
+    added to the base's mass, COM and inertia. (0, 0): off."""
+    payload_com_offset: float = 0.0
+    """The payload's centre ~ the base COM + U[−d, d]³ m per episode (with a payload drawn)."""
+
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
         if not 0 < low <= high:
             raise ValueError(f"ground_friction_range must satisfy 0 < low <= high, got {low, high}")
+        low, high = self.motor_strength_range
+        if not 0 < low <= high:
+            raise ValueError(f"motor_strength_range must satisfy 0 < low <= high, got {low, high}")
+        low, high = self.payload_mass_range
+        if not 0 <= low <= high:
+            raise ValueError(f"payload_mass_range must satisfy 0 <= low <= high, got {low, high}")
+        if self.payload_com_offset < 0:
+            raise ValueError("payload_com_offset must be >= 0")
         if not 0 <= self.joint_friction_range < 1:
             raise ValueError("joint_friction_range must lie in [0, 1)")
         if not 0 <= self.link_mass_clip < 1 or self.link_mass_std < 0:
             raise ValueError("link_mass_clip must lie in [0, 1) and link_mass_std be >= 0")
+
+    @property
+    def motor_strength_on(self) -> bool:
+        """Whether episodes draw an actuator strength."""
+        return self.enabled and tuple(self.motor_strength_range) != (1.0, 1.0)
+
+    @property
+    def payload_on(self) -> bool:
+        """Whether episodes draw a payload."""
+        return self.enabled and self.payload_mass_range[1] > 0
+
+    def table2(self) -> RandomizeConfig:
+        """This config with the margins beyond Table 2 off (the evaluation's ``--randomize``)."""
+        return dataclasses.replace(
+            self, motor_strength_range=(1.0, 1.0), payload_mass_range=(0.0, 0.0),
+            payload_com_offset=0.0,
+        )  # fmt: skip
+
+
+PAYLOAD_BOX_M: tuple[float, float, float] = (0.5, 0.3, 0.15)
+"""Size of the payload box (x, y, z), m: its own inertia is m (b² + c²) / 12 about each axis."""
 
 
 @dataclasses.dataclass(frozen=True)

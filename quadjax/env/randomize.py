@@ -14,6 +14,18 @@ ground friction    μ ~ log-uniform [0.4, 1.2]                 sliding friction 
 
 Scaling a body's mass and inertia by one factor keeps its density distribution's shape. The
 constraint-regularization weights (``dof_invweight0``, ``body_invweight0``) stay nominal.
+
+Margins beyond Table 2 (``RandomizeConfig``; off unless configured, and then their fields of
+``DomainParams`` are None, so the paper's programs and random streams are unchanged):
+
+=================  =========================================  ==================================
+parameter          distribution                               applied to
+=================  =========================================  ==================================
+motor strength     S ~ U[low, high] per episode               kp, kd, actuator and joint force
+                                                              limits × S (``scale_motors``)
+payload            m ~ U[low, high] kg, centre ~ base COM +   the base's mass, COM (``body_ipos``)
+                   U[−d, d]³ m                                and inertia (a box, parallel axes)
+=================  =========================================  ==================================
 """
 
 from __future__ import annotations
@@ -27,7 +39,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from quadjax.env.config import RandomizeConfig
+from quadjax.env.config import PAYLOAD_BOX_M, RandomizeConfig
 from quadjax.model.spot import SpotIndex
 
 
@@ -43,6 +55,11 @@ class DomainParams:
     """[] sliding friction coefficient of floor and feet."""
     com_height: jax.Array
     """[] standing whole-body COM height with these masses, m (the reward's nominal height)."""
+    motor_strength: jax.Array | None = None
+    """[] actuator strength S (kp, kd and force limits × S); None: nominal motors."""
+    payload: jax.Array | None = None
+    """[4] payload on the base: mass, kg, then its centre's offset from the base COM (body frame,
+    x y z), m; None: no payload."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,6 +80,16 @@ class DomainTargets:
     """Standing whole-body COM height at nominal masses, m."""
     nominal_ground_friction: float
     """The floor's sliding friction in the model."""
+    actuator_ids: np.ndarray
+    """[12] the leg actuators."""
+    actuator_joint_ids: np.ndarray
+    """[12] the joint each leg actuator drives."""
+    base_body_id: int
+    """The base (where a payload goes)."""
+    base_inertial_rot: np.ndarray
+    """[3, 3] the base's inertial frame (``body_iquat``) as a rotation into the body frame."""
+    payload_unit_inertia: np.ndarray
+    """[3] the diagonal of a 1 kg ``PAYLOAD_BOX_M`` box's inertia in the base's inertial frame."""
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel, index: SpotIndex) -> DomainTargets:
@@ -71,6 +98,12 @@ class DomainTargets:
         data.qpos[:] = index.home_qpos
         mujoco.mj_forward(model, data)
         links = np.flatnonzero(model.body_rootid == index.base_body_id).astype(np.int32)
+        base = index.base_body_id
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.body_iquat[base])
+        rot = rot.reshape(3, 3)
+        x, y, z = np.square(PAYLOAD_BOX_M)
+        box = np.diag([y + z, x + z, x + y]) / 12.0  # 1 kg, body frame
         return cls(
             dof_ids=index.dof_adr,
             link_body_ids=links,
@@ -81,15 +114,31 @@ class DomainTargets:
             link_home_com_z=data.xipos[links, 2].copy(),
             nominal_com_height=index.nominal_com_height,
             nominal_ground_friction=float(model.geom_friction[index.floor_geom_id, 0]),
+            actuator_ids=np.asarray(index.actuator_ids, np.int32),
+            actuator_joint_ids=model.actuator_trnid[index.actuator_ids, 0].astype(np.int32),
+            base_body_id=int(base),
+            base_inertial_rot=rot,
+            payload_unit_inertia=np.diag(rot.T @ box @ rot).copy(),
         )
 
 
-def standing_com_height(link_mass_scale: jax.Array, targets: DomainTargets) -> jax.Array:
-    """Nominal standing COM height shifted by the mass-weighted change of the home-pose COM, m."""
+def standing_com_height(
+    link_mass_scale: jax.Array, targets: DomainTargets, payload: jax.Array | None = None
+) -> jax.Array:
+    """Nominal standing COM height shifted by the mass-weighted change of the home-pose COM, m
+    (a ``payload`` [4] counts at the base COM's home height plus its z offset)."""
     mass = targets.link_mass * link_mass_scale
-    com_z = jnp.sum(mass * targets.link_home_com_z) / jnp.sum(mass)
+    moment, total = jnp.sum(mass * targets.link_home_com_z), jnp.sum(mass)
+    if payload is not None:
+        base_z = targets.link_home_com_z[_base_link(targets)]
+        moment, total = moment + payload[0] * (base_z + payload[3]), total + payload[0]
     nominal = np.sum(targets.link_mass * targets.link_home_com_z) / np.sum(targets.link_mass)
-    return targets.nominal_com_height + (com_z - nominal)
+    return targets.nominal_com_height + (moment / total - nominal)
+
+
+def _base_link(targets: DomainTargets) -> int:
+    """Position of the base in ``link_body_ids``."""
+    return int(np.flatnonzero(targets.link_body_ids == targets.base_body_id)[0])
 
 
 def nominal_params(targets: DomainTargets) -> DomainParams:
@@ -106,6 +155,7 @@ def draw(key: jax.Array, config: RandomizeConfig, targets: DomainTargets) -> Dom
     """Sample one environment's parameters; nominal ones when randomization is off."""
     if not config.enabled:
         return nominal_params(targets)
+    key_margins = jax.random.fold_in(key, 1)  # the Table 2 draws below keep their stream
     key_friction, key_mass, key_ground = jax.random.split(key, 3)
     r = config.joint_friction_range
     friction = jax.random.uniform(key_friction, (len(targets.dof_ids),), minval=1 - r, maxval=1 + r)
@@ -114,24 +164,87 @@ def draw(key: jax.Array, config: RandomizeConfig, targets: DomainTargets) -> Dom
     mass = jnp.clip(1.0 + config.link_mass_std * normal, 1 - c, 1 + c)
     low, high = config.ground_friction_range
     ground = jnp.exp(jax.random.uniform(key_ground, (), minval=np.log(low), maxval=np.log(high)))
+    key_motor, key_payload, key_offset = jax.random.split(key_margins, 3)
+    motor = payload = None
+    if config.motor_strength_on:
+        low, high = config.motor_strength_range
+        motor = jax.random.uniform(key_motor, (), minval=low, maxval=high)
+    if config.payload_on:
+        low, high = config.payload_mass_range
+        d = config.payload_com_offset
+        payload = jnp.concatenate([
+            jax.random.uniform(key_payload, (1,), minval=low, maxval=high),
+            jax.random.uniform(key_offset, (3,), minval=-d, maxval=d),
+        ])  # fmt: skip
     return DomainParams(
         joint_friction_scale=friction,
         link_mass_scale=mass,
         ground_friction=ground,
-        com_height=standing_com_height(mass, targets),
+        com_height=standing_com_height(mass, targets, payload),
+        motor_strength=motor,
+        payload=payload,
     )
+
+
+def _parallel_axis(r: jax.Array) -> jax.Array:
+    """[..., 3] diagonal of |r|² I − r rᵀ (the parallel-axis term per unit mass), m²."""
+    sq = jnp.square(r)
+    x, y, z = sq[..., 0], sq[..., 1], sq[..., 2]
+    return jnp.stack([y + z, x + z, x + y], -1)
+
+
+def with_payload(
+    mass: jax.Array, ipos: jax.Array, inertia: jax.Array, payload: jax.Array, targets: DomainTargets
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The base's ``(mass, body_ipos [3], body_inertia [3])`` with a ``payload`` [4] added.
+
+    The combined COM moves towards the payload by m_p·d / (m_b + m_p) (body frame); the inertia
+    about it is the base's, the box's own and both parallel-axis terms, in the base's inertial
+    frame, diagonal only (off-diagonal products of an off-axis offset are dropped; the payload's
+    offsets are a few cm).
+    """
+    m_p, d = payload[0], payload[1:]
+    total = mass + m_p
+    shift = m_p * d / total
+    rot_t = jnp.asarray(targets.base_inertial_rot.T, jnp.float32)
+    inertia = (
+        inertia
+        + mass * _parallel_axis(rot_t @ -shift)
+        + m_p * jnp.asarray(targets.payload_unit_inertia, jnp.float32)
+        + m_p * _parallel_axis(rot_t @ (d - shift))
+    )
+    return total, ipos + shift, inertia
 
 
 def apply(model: mjx.Model, params: DomainParams, targets: DomainTargets) -> mjx.Model:
     """The nominal ``model`` with ``params`` written in (vmap over ``params`` for a batch)."""
     dof, links, geoms = targets.dof_ids, targets.link_body_ids, targets.friction_geom_ids
     mass_scale = params.link_mass_scale
-    return model.replace(
+    model = model.replace(
         dof_frictionloss=model.dof_frictionloss.at[dof].multiply(params.joint_friction_scale),
         body_mass=model.body_mass.at[links].multiply(mass_scale),
         body_inertia=model.body_inertia.at[links].multiply(mass_scale[:, None]),
         geom_friction=model.geom_friction.at[geoms, 0].set(params.ground_friction),
     )
+    if params.motor_strength is not None:
+        ids, joints, s = targets.actuator_ids, targets.actuator_joint_ids, params.motor_strength
+        model = model.replace(
+            actuator_gainprm=model.actuator_gainprm.at[ids, 0].multiply(s),
+            actuator_biasprm=model.actuator_biasprm.at[ids, 1:3].multiply(s),
+            actuator_forcerange=model.actuator_forcerange.at[ids].multiply(s),
+            jnt_actfrcrange=model.jnt_actfrcrange.at[joints].multiply(s),
+        )
+    if params.payload is not None:
+        b = targets.base_body_id
+        mass, ipos, inertia = with_payload(
+            model.body_mass[b], model.body_ipos[b], model.body_inertia[b], params.payload, targets
+        )
+        model = model.replace(
+            body_mass=model.body_mass.at[b].set(mass),
+            body_ipos=model.body_ipos.at[b].set(ipos),
+            body_inertia=model.body_inertia.at[b].set(inertia),
+        )
+    return model
 
 
 def apply_mujoco(
@@ -153,7 +266,38 @@ def apply_mujoco(
     model.body_inertia[links] *= p.link_mass_scale[:, None]
     model.geom_friction[:] = nominal.geom_friction
     model.geom_friction[geoms, 0] = p.ground_friction
+    model.body_ipos[:] = nominal.body_ipos
+    if p.payload is not None:
+        b = targets.base_body_id
+        mass, ipos, inertia = with_payload(
+            model.body_mass[b], model.body_ipos[b], model.body_inertia[b], p.payload, targets
+        )
+        model.body_mass[b], model.body_ipos[b], model.body_inertia[b] = mass, ipos, inertia
+    if p.motor_strength is not None:
+        scale_motors(model, nominal, targets.actuator_ids, float(p.motor_strength))
     subtree = model.body_mass.copy()
     for body in range(model.nbody - 1, 0, -1):
         subtree[model.body_parentid[body]] += subtree[body]
     model.body_subtreemass[:] = subtree
+
+
+def scale_motors(
+    model: mujoco.MjModel, nominal: mujoco.MjModel, actuator_ids: np.ndarray, strength: float
+) -> None:
+    """Motors ``strength`` times as strong as nominal, written into ``model`` from ``nominal``.
+
+    The position servos compute τ = kp·(target − q) − kd·q̇, clipped to ±τ_max. A motor of
+    ``strength`` S delivers S·τ and saturates at S·τ_max (a torque constant, gearbox efficiency or
+    supply S times nominal), so kp (``gainprm[0]``), the affine bias terms (``biasprm[1:3]`` =
+    −kp, −kd), the actuator force range and the joint's actuator force range all scale by S. The
+    position targets, hence the policy's action mapping, are unchanged. ``apply`` does the same
+    for MJX.
+    """
+    if not strength > 0:
+        raise ValueError(f"motor strength must be positive, got {strength}")
+    ids = np.asarray(actuator_ids)
+    joints = nominal.actuator_trnid[ids, 0]
+    model.actuator_gainprm[ids, 0] = strength * nominal.actuator_gainprm[ids, 0]
+    model.actuator_biasprm[ids, 1:3] = strength * nominal.actuator_biasprm[ids, 1:3]
+    model.actuator_forcerange[ids] = strength * nominal.actuator_forcerange[ids]
+    model.jnt_actfrcrange[joints] = strength * nominal.jnt_actfrcrange[joints]

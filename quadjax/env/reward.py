@@ -9,7 +9,8 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
 
 Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
 ``paper`` preset): heading error, lateral and vertical base velocity, roll/pitch, action rate and a
-termination penalty, and a target speed for the velocity term (``velocity_target``).
+termination penalty, a torque-headroom penalty (``torque_headroom_term``), and a target speed for
+the velocity term (``velocity_target``).
 
 Every function takes plain arrays (numpy or JAX, unbatched or with leading batch axes), so the MJX
 env and the plain-MuJoCo evaluation compute the same numbers with the same code.
@@ -144,24 +145,45 @@ def projected_gravity(quat_wxyz: Array) -> jax.Array:
     return -jnp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)
 
 
+def torque_headroom_term(
+    joint_torque: Array, torque_limits: Array, fraction: float = 0.8
+) -> jax.Array:
+    """Σ_j (max(0, |τ_j| / τ_max,j − f) / (1 − f))²: [..., 12] N·m and [..., 12] or [12] N·m →
+    [...]; 0 while every joint stays within the fraction f of its limit, 1 per saturated joint."""
+    ratio = jnp.abs(jnp.asarray(joint_torque)) / jnp.asarray(torque_limits)
+    excess = jnp.maximum(ratio - fraction, 0.0) / (1.0 - fraction)
+    return jnp.sum(jnp.square(excess), axis=-1)
+
+
 def shaping_terms(
     base_quat: Array,
     base_velocity: Array,
     action: Array,
     last_action: Array,
     terminated: Array,
+    joint_torque: Array | None = None,
+    torque_limits: Array | None = None,
+    headroom_fraction: float = 0.8,
 ) -> dict[str, jax.Array]:
-    """Every shaping penalty, unweighted and >= 0.
+    """Every shaping penalty, unweighted and >= 0 (``torque_headroom`` only with torques).
 
     Args:
       base_quat: [..., 4] base orientation (w, x, y, z), world.
       base_velocity: [..., 3] base linear velocity, world frame, m/s.
       action: [..., 12] this step's policy action; last_action: [..., 12] the previous one.
       terminated: [...] 1.0 on a step that ends in a fall.
+      joint_torque: [..., 12] actuator forces, N·m; torque_limits: their limits, N·m.
+      headroom_fraction: f of ``torque_headroom_term``.
     """
     v = jnp.asarray(base_velocity)
     gravity = projected_gravity(base_quat)
+    extra = {}
+    if joint_torque is not None:
+        extra["torque_headroom"] = torque_headroom_term(
+            joint_torque, torque_limits, headroom_fraction
+        )
     return {
+        **extra,
         "heading": 1.0 - jnp.cos(yaw(base_quat)),
         "lateral_velocity": jnp.square(v[..., 1]),
         "vertical_velocity": jnp.square(v[..., 2]),
@@ -178,12 +200,20 @@ def shaping_reward(
     last_action: Array,
     terminated: Array,
     config: RewardConfig,
+    joint_torque: Array | None = None,
+    torque_limits: Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Σ of the enabled shaping penalties (``config.shaping_weights``; 0 with none) and their
-    weighted contributions as ``reward/<term>``. Arguments as ``shaping_terms``."""
+    weighted contributions as ``reward/<term>``. Arguments as ``shaping_terms`` (the torques are
+    needed when ``torque_headroom_weight`` is set)."""
     weights = config.shaping_weights
     if not weights:
         return jnp.zeros(jnp.shape(terminated), jnp.float32), {}
-    terms = shaping_terms(base_quat, base_velocity, action, last_action, terminated)
+    if "torque_headroom" in weights and joint_torque is None:
+        raise ValueError("torque_headroom_weight needs joint_torque and torque_limits")
+    if "torque_headroom" not in weights:
+        joint_torque = None
+    terms = shaping_terms(base_quat, base_velocity, action, last_action, terminated,
+                          joint_torque, torque_limits, config.torque_headroom_fraction)  # fmt: skip
     total, contributions = combine({k: terms[k] for k in weights}, weights)
     return total, {f"reward/{name}": value for name, value in contributions.items()}

@@ -113,6 +113,12 @@ class SpotEnv:
         """The ``mjx.Model`` of one environment with its randomized parameters."""
         return randomize.apply(self.model, params, self.targets)
 
+    def torque_limits(self, params: randomize.DomainParams) -> jax.Array:
+        """[12] this episode's actuator force limits, N·m (nominal × motor strength)."""
+        if params.motor_strength is None:
+            return self._torque_limits
+        return self._torque_limits * params.motor_strength
+
     def action_to_ctrl(self, action: jax.Array) -> jax.Array:
         """[12] action in [−1, 1] → [12] joint position targets, rad, within the joint ranges."""
         action = jnp.clip(action, -1.0, 1.0)
@@ -326,6 +332,8 @@ class SpotEnv:
                 last_action=state.action_history[0],
                 terminated=snap.terminated.astype(jnp.float32),
                 config=cfg.reward,
+                joint_torque=snap.actuator_force[idx.actuator_ids],
+                torque_limits=self.torque_limits(state.params),
             )
             rew = rew + shaping
             metrics = {**metrics, **shaping_metrics}
