@@ -3,10 +3,10 @@
 CHECKPOINT is a run directory (its latest checkpoint), one ``checkpoints/<iteration>`` directory,
 or a ``.npz`` written by ``python -m quadjax.export``. Everything else (control loop, action
 mapping, observation layout, normalizer, network) comes from it. Actions are deterministic (the
-policy mean); physics are nominal and sensors noise-free unless ``--randomize``; latency, motor
-strength, observation noise and pushes are off unless asked for. Metric and option definitions:
-``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds every metric, the table the
-main ones.
+policy mean); physics are nominal and sensors noise-free unless ``--randomize`` (Table 2);
+latency, motor strength, a payload, observation noise and pushes are off unless asked for. Metric
+and option definitions: ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds
+every metric, the table the main ones.
 
 Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint, or bad flags (one line on
 stderr); 1 rendering or the viewer failed.
@@ -91,6 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="apply actions N control steps late (queue starts at home)")  # fmt: skip
     p.add_argument("--motor-strength", type=float, default=1.0, metavar="S",
                    help="actuator gains and force limits x S")  # fmt: skip
+    p.add_argument("--payload", type=float, default=0.0, metavar="KG",
+                   help="a box of KG kg on the base (its mass, COM and inertia)")  # fmt: skip
     p.add_argument("--obs-noise", type=parse_obs_noise, default=0.0, metavar="SIGMA",
                    help="Gaussian noise on every observation entry, or per field: "
                         "gyro=0.05,joint_vel=0.1 (field units)")  # fmt: skip
@@ -130,6 +132,8 @@ def _conditions(settings: dict[str, Any]) -> str:
         out.append(f"latency {settings['latency_steps']} step(s) ({ms:g} ms)")
     if settings["motor_strength"] != 1.0:
         out.append(f"motor strength x{settings['motor_strength']:g}")
+    if settings.get("payload_kg"):
+        out.append(f"payload {settings['payload_kg']:g} kg")
     if settings["obs_noise"]:
         out.append(f"obs noise sigma {settings['obs_noise']}")
     if settings["push"]:
@@ -156,6 +160,10 @@ def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summar
     steps = round(summary["steps"] / len(episodes))
     mean = {**summary, "episode": "mean", "seed": None, "fell": falls, "steps": steps}
     print(_row(mean, _EPISODE_COLUMNS))
+    if summary.get("torque_sat") is not None:
+        print(f"torque: {summary['torque_sat_max']:.1%} of steps at >= {ev.SAT_FRACTION:.0%} of "
+              f"the limit on the worst joint ({summary['torque_sat_joint']}); p99 |tau|/limit "
+              f"{summary['torque_p99_max']:.2f} on the worst joint")  # fmt: skip
     if any(e.get("cog_osc_in") is None for e in (*episodes, summary)):
         print(f"-: no value; cog_osc_in counts only the steps after the {settings['settle_s']:g} s "
               "settle (an episode that ended sooner has none), its mean only episodes that did "
@@ -216,8 +224,13 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --episodes and --seconds must be positive", file=sys.stderr)
         return 2
     latencies = args.sweep_latency or (args.latency_steps,)
-    if min(args.latency_steps, *latencies) < 0 or args.push_force < 0 or args.motor_strength <= 0:
-        print("error: latencies and --push-force must be >= 0, --motor-strength > 0",
+    if (min(args.latency_steps, *latencies) < 0 or args.push_force < 0 or args.payload < 0
+            or args.motor_strength <= 0):  # fmt: skip
+        print("error: latencies, --push-force and --payload must be >= 0, --motor-strength > 0",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if args.payload and (args.randomize or args.sweep):
+        print("error: --payload sets the physics; it does not combine with --randomize or --sweep",
               file=sys.stderr)  # fmt: skip
         return 2
     try:
@@ -236,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}", file=sys.stderr)
         return 2
 
-    from quadjax.deploy.gym_env import SpotGymEnv
+    from quadjax.deploy.gym_env import SpotGymEnv, fixed_params
 
     env_config = bundle.config.env
     seconds = args.seconds or env_config.episode_length * env_config.ctrl_dt
@@ -255,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     settings = {"episodes": args.episodes, "seconds": seconds, "seed": args.seed,
                 "randomize": args.randomize, "seed_index": args.seed_index,
+                "payload_kg": args.payload,
                 "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt, **robust,
                 "push": None if push is None else dataclasses.asdict(push)}  # fmt: skip
 
@@ -276,8 +290,11 @@ def main(argv: list[str] | None = None) -> int:
             hook(i, k)
 
     policy = bundle.policy
+    options = None
+    if args.payload:
+        options = {"params": fixed_params(env.targets, payload_kg=args.payload)}
     try:
-        episodes = ev.evaluate(env, policy, args.episodes, seconds, args.seed, on_step=on_step)
+        episodes = ev.evaluate(env, policy, args.episodes, seconds, args.seed, options, on_step)
     except KeyboardInterrupt:
         print("viewer closed", file=sys.stderr)
         return 0

@@ -47,6 +47,7 @@ def test_episode_metrics_by_hand():
     for k, h in enumerate(heights):
         info = {"com_height_m": h, "cog_dev_in": abs(h - nominal) / INCH,
                 "forward_velocity": 0.1 * k, "abs_torque_nm": np.full(12, float(k)),
+                "torque_limit_nm": np.full(12, 45.0),
                 "base_pos_m": np.array([0.2 * (k + 1), 0.0, 0.4]),
                 "base_quat": np.array([1.0, 0.0, 0.0, 0.0]), "base_vel_m_s": np.zeros(3),
                 "foot_force_n": np.zeros(4), "foot_speed_m_s": np.zeros(4)}  # fmt: skip
@@ -65,6 +66,36 @@ def test_episode_metrics_by_hand():
     short = ev.episode_metrics(trace, 0.0, False, ctrl_dt=0.1, settle_s=2.0)
     assert short["cog_osc_in"] is None and short["cog_std_in"] is None
     assert short["torque_var_nm2"] is None
+
+
+def test_torque_saturation_of_a_hand_made_trace():
+    # 100 steps; joint 4 (fr_hy) sits at its 45 N·m limit on 30 steps, joint 2 (fl_kn) reaches
+    # 98 % of its 115 N·m limit on 5, the rest stay at half their limits.
+    limits = np.tile([45.0, 45.0, 115.0], 4)
+    torque = np.tile(0.5 * limits, (100, 1))
+    torque[:30, 4] = 45.0
+    torque[:5, 2] = 0.98 * 115.0
+    torque[5:7, 2] = 0.979 * 115.0  # just below the line: not saturated
+    m = ev.torque_headroom(torque, limits)
+    expected = np.zeros(12)
+    expected[4], expected[2] = 0.30, 0.05
+    np.testing.assert_allclose(m["torque_sat"], expected)
+    assert m["torque_sat_max"] == pytest.approx(0.30) and m["torque_sat_joint"] == "fr_hy"
+    p99 = m["torque_p99"]
+    assert p99[4] == pytest.approx(1.0) and p99[0] == pytest.approx(0.5)
+    assert m["torque_p99_max"] == pytest.approx(1.0)
+    # A weaker motor saturates at its own, lower limit.
+    weak = ev.torque_headroom(np.tile(0.5 * limits, (10, 1)), 0.5 * limits)
+    assert weak["torque_sat_max"] == 1.0
+    # Summaries pool steps: 30 of 100 and 0 of 300 saturated steps make 30 of 400.
+    eps = [
+        {"fell": False, "steps": 100, **m},
+        {"fell": False, "steps": 300, **ev.torque_headroom(np.zeros((300, 12)), limits)},
+    ]
+    s = ev.summarize(eps)
+    assert s["torque_sat"][4] == pytest.approx(30 / 400) and s["torque_sat_joint"] == "fr_hy"
+    assert s["torque_p99"][4] == pytest.approx(0.5)  # the mean of the episodes' percentiles
+    assert ev.torque_headroom(np.zeros((0, 12)), limits)["torque_sat"] is None
 
 
 def test_summary_counts_falls_and_skips_missing():

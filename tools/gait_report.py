@@ -12,21 +12,31 @@ For every policy it runs, with deterministic actions and 20 s episodes:
 
 It writes ``OUT_DIR/gait.json`` (every summary), ``OUT_DIR/gait.md`` (the table) and, for the
 first seed of each name, ``trajectory.png`` (top-down base path, nominal seed 0) and
-``cog_trace.png`` (whole-body COM height against time).
+``cog_trace.png`` (whole-body COM height against time). The tables include the torque headroom
+(``torque_sat_max``: the worst joint's share of steps at >= 98 % of its limit; ``torque_p99_max``).
+
+``--envelope`` adds, per policy, the envelope of ``quadjax/deploy/envelope.py`` (10 episodes per
+cell unless ``--envelope-episodes``): ``envelope.json``, ``envelope.md`` (each axis's margin) and
+``envelope.png`` (survival against each axis, one line per policy). ``--jobs N`` evaluates N
+policies at a time in separate processes.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import json
+import multiprocessing
 import sys
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 import quadjax  # noqa: F401  (the XLA:CPU guard, before any JAX computation)
+from quadjax.deploy import envelope as envlib
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy.gym_env import PushConfig, SpotGymEnv
 from quadjax.deploy.load import load
@@ -54,6 +64,8 @@ COLUMNS = (
     ("cog_osc_in", "CoG ptp in", ".3f"),
     ("cog_osc_stride_in", "stride ptp in", ".3f"),
     ("com_vz_rms", "COM v_z rms", ".3f"),
+    ("torque_sat_max", "sat worst joint", ".3f"),
+    ("torque_p99_max", "p99 tau/limit", ".2f"),
 )
 
 
@@ -136,31 +148,122 @@ def plot(traces: dict[str, dict], out: Path) -> None:
     fig.savefig(out / "cog_trace.png", dpi=110)
 
 
+def _policy_report(text: str, conditions: tuple[str, ...], envelope: dict | None) -> dict:
+    """One policy's conditions, trace and envelope (a worker process's whole job)."""
+    name, path, seed_index = _spec(text)
+    bundle = load(path, seed_index)
+    out = {"label": f"{name}@{seed_index}", "name": name,
+           "gait": run_conditions(bundle, {c: CONDITIONS[c] for c in conditions}),
+           "trace": trace(bundle)}  # fmt: skip
+    if envelope is not None:
+        steps = round(SECONDS / bundle.config.env.ctrl_dt)
+        env = SpotGymEnv(bundle.config.env, episode_steps=steps)
+        run_cell = envlib.cell_runner(env, bundle.policy, envelope["episodes"], SECONDS)
+        axes = [envlib.AXES[a] for a in envelope["axes"]]
+        out["envelope"] = ev.clean_json(envlib.search(run_cell, axes, envlib.THRESHOLD))
+        env.close()
+    return out
+
+
+def envelope_markdown(envelopes: dict[str, dict], episodes: int) -> str:
+    """Per policy, each axis's margin (the largest perturbation with >= 90 % survival)."""
+    axes = list(next(iter(envelopes.values())))
+    head = [f"{envlib.AXES[a].label} ({envlib.AXES[a].unit})" for a in axes]
+    lines = [f"\nlargest perturbation with >= {envlib.THRESHOLD:.0%} of {episodes} episodes "
+             f"surviving {SECONDS:g} s (-: not even nominal)\n",
+             "| policy | " + " | ".join(head) + " |", "|---" * (len(axes) + 1) + "|"]  # fmt: skip
+    for label, env in envelopes.items():
+        cells = ["-" if env[a]["margin"] is None else f"{env[a]['margin']:g}" for a in axes]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_envelope(envelopes: dict[str, dict], out: Path) -> None:
+    """Survival against each axis, one line per policy (``envelope.png``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    axes = list(next(iter(envelopes.values())))
+    fig, grid = plt.subplots(1, len(axes), figsize=(3.2 * len(axes), 3.2), sharey=True)
+    for ax, name in zip(np.atleast_1d(grid), axes, strict=True):
+        for label, env in envelopes.items():
+            cells = env[name]["cells"]
+            ax.plot([c["value"] for c in cells], [c["survival_rate"] for c in cells], "o-",
+                    label=label, ms=3)  # fmt: skip
+        ax.axhline(envlib.THRESHOLD, color="gray", lw=0.8, ls="--")
+        axis = envlib.AXES[name]
+        ax.set(xlabel=f"{axis.label}, {axis.unit}", ylim=(-0.05, 1.05))
+        if axis.values[-1] < axis.values[0]:
+            ax.invert_xaxis()  # harder to the right on every panel
+    np.atleast_1d(grid)[0].set_ylabel("survival (20 s)")
+    np.atleast_1d(grid)[-1].legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "envelope.png", dpi=110)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python tools/gait_report.py", description=__doc__)
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--conditions", default=",".join(CONDITIONS),
                         help="comma-separated subset of " + ",".join(CONDITIONS))  # fmt: skip
+    parser.add_argument("--envelope", action="store_true",
+                        help="also the envelope (quadjax/deploy/envelope.py): envelope.json, "
+                             "envelope.md, envelope.png")  # fmt: skip
+    parser.add_argument("--envelope-axes", default=",".join(envlib.AXES),
+                        help="comma-separated subset of " + ",".join(envlib.AXES))  # fmt: skip
+    parser.add_argument("--envelope-episodes", type=int, default=10,
+                        help="episodes per envelope cell")  # fmt: skip
+    parser.add_argument("--jobs", type=int, default=1, help="policies evaluated in parallel")
     parser.add_argument("policies", nargs="+", help="NAME=CHECKPOINT[@SEED_INDEX]")
     args = parser.parse_args(argv)
-    conditions = {c: CONDITIONS[c] for c in args.conditions.split(",")}
+    conditions = tuple(c for c in args.conditions.split(",") if c)
+    axes = tuple(a for a in args.envelope_axes.split(",") if a)
+    bad = [c for c in conditions if c not in CONDITIONS] + [a for a in axes if a not in envlib.AXES]
+    if bad or args.jobs < 1 or args.envelope_episodes < 1:
+        raise SystemExit(f"error: unknown condition or axis {bad}, or --jobs / --envelope-episodes "
+                         "below 1")  # fmt: skip
+    for text in args.policies:
+        _spec(text)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results, traces = {}, {}
-    for text in args.policies:
-        name, path, seed_index = _spec(text)
-        bundle = load(path, seed_index)
-        label = f"{name}@{seed_index}"
-        results[label] = run_conditions(bundle, conditions)
-        print(label, json.dumps({c: {k: results[label][c].get(k) for k, _, _ in COLUMNS}
-                                 for c in conditions}), flush=True)  # fmt: skip
-        if name not in {n.split("@")[0] for n in traces}:
-            traces[label] = trace(bundle)
+    envelope = {"axes": axes, "episodes": args.envelope_episodes} if args.envelope else None
+    jobs = [(text, conditions, envelope) for text in args.policies]
+    if args.jobs == 1:
+        reports = [_policy_report(*job) for job in jobs]
+    else:  # one process per policy at a time; each imports quadjax (the XLA:CPU guard) first
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(args.jobs, mp_context=context) as pool:
+            reports = list(pool.map(_policy_report, *zip(*jobs, strict=True)))
+    results, traces, envelopes = {}, {}, {}
+    for rep in reports:
+        results[rep["label"]] = rep["gait"]
+        print(rep["label"], json.dumps({c: {k: rep["gait"][c].get(k) for k, _, _ in COLUMNS}
+                                        for c in conditions}), flush=True)  # fmt: skip
+        if rep["name"] not in {n.split("@")[0] for n in traces}:
+            traces[rep["label"]] = rep["trace"]
+        if "envelope" in rep:
+            envelopes[rep["label"]] = rep["envelope"]
     (out / "gait.json").write_text(json.dumps(results, indent=1) + "\n")
     md = markdown({k: {c: v.get(c, {}) for c in CONDITIONS} for k, v in results.items()})
     (out / "gait.md").write_text(md)
     print(md)
     plot(traces, out)
+    if envelopes:
+        meta = {
+            "threshold": envlib.THRESHOLD,
+            "episodes": args.envelope_episodes,
+            "seconds": SECONDS,
+            "axes": {a: dataclasses.asdict(envlib.AXES[a]) for a in axes},
+        }
+        (out / "envelope.json").write_text(
+            json.dumps({"meta": meta, "policies": envelopes}, indent=1) + "\n"
+        )  # fmt: skip
+        emd = envelope_markdown(envelopes, args.envelope_episodes)
+        (out / "envelope.md").write_text(emd)
+        print(emd)
+        plot_envelope(envelopes, out)
     return 0
 
 

@@ -26,6 +26,11 @@ return              sum of the per-step rewards
 torque_mean_nm      mean over steps and the 12 joints of |actuator force|, N·m
 torque_var_nm2      variance over the settled steps of the per-step mean |actuator force| over the
                     12 joints, (N·m)² (the paper's "torque variance", §3)
+torque_sat          [12] per joint, the fraction of steps with |actuator force| ≥ 98 % of its
+                    limit (``SAT_FRACTION``; the limit includes the motor strength), joint order
+torque_sat_max      the largest of ``torque_sat`` (the worst joint), ``torque_sat_joint`` its name
+torque_p99          [12] per joint, the 99th percentile over steps of |actuator force| / limit
+torque_p99_max      the largest of ``torque_p99``
 ==================  =========================================================================
 
 COM samples are taken after each control step at t = k · ctrl_dt, k = 1 … steps; a fallen
@@ -34,7 +39,9 @@ episode's figures cover what was simulated up to the fall. The summary counts ``
 ``cog_std_in``, ``cog_osc_stride_in``, ``torque_var_nm2``) over the episodes that did not fall
 (and lasted past the settle) and reports the same figures of the fallen episodes as
 ``<key>_fallen``; every other metric is averaged over all episodes, the drifts also as means of
-their magnitudes (``heading_drift_abs_deg``, ``lateral_drift_abs_m``).
+their magnitudes (``heading_drift_abs_deg``, ``lateral_drift_abs_m``). The torque figures pool
+the steps of all episodes: ``torque_sat`` counts every step, ``torque_p99`` is the mean of the
+episodes' percentiles, and the ``_max`` and ``_joint`` figures are taken over those.
 """
 
 from __future__ import annotations
@@ -50,16 +57,21 @@ import numpy as np
 from quadjax.deploy import gait
 from quadjax.deploy.gym_env import PushConfig, SpotGymEnv, fixed_params
 from quadjax.env.reward import INCH
+from quadjax.model.spot import JOINT_NAMES
 
 SETTLE_S = 2.0
 """Seconds after reset excluded from the settled figures (the stance settles)."""
+SAT_FRACTION = 0.98
+"""A joint counts as saturated at |actuator force| ≥ this share of its limit."""
 
 EPISODE_KEYS: tuple[str, ...] = (
     "seed", "steps", "duration_s", "fell", "cog_osc_in", "cog_std_in", "cog_dev_in",
     "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
     "cog_osc_stride_in", "com_vz_rms", "ground_speed", "lateral_drift_m", "heading_drift_deg",
-    "foot_slip", "torque_var_nm2",
+    "foot_slip", "torque_var_nm2", "torque_sat", "torque_sat_max", "torque_sat_joint",
+    "torque_p99", "torque_p99_max",
 )  # fmt: skip
+_TORQUE_KEYS = ("torque_sat", "torque_sat_max", "torque_sat_joint", "torque_p99", "torque_p99_max")
 _CORE_KEYS = (
     "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "forward_velocity", "distance_m",
     "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms", "ground_speed",
@@ -71,7 +83,7 @@ ones)."""
 _ABS_KEYS = {"heading_drift_abs_deg": "heading_drift_deg", "lateral_drift_abs_m": "lateral_drift_m"}
 SUMMARY_KEYS: tuple[str, ...] = (
     "episodes", "falls", "survival_rate", "steps", *_CORE_KEYS, *_ABS_KEYS,
-    *(f"{k}_fallen" for k in _GAIT_KEYS),
+    *(f"{k}_fallen" for k in _GAIT_KEYS), *_TORQUE_KEYS,
 )  # fmt: skip
 
 Policy = Callable[[np.ndarray], np.ndarray]
@@ -86,6 +98,7 @@ class Trace:
     forward_velocity: list[float] = dataclasses.field(default_factory=list)
     reward: list[float] = dataclasses.field(default_factory=list)
     abs_torque_nm: list[np.ndarray] = dataclasses.field(default_factory=list)
+    torque_limit_nm: list[np.ndarray] = dataclasses.field(default_factory=list)
     base_x_m: list[float] = dataclasses.field(default_factory=list)
     base_y_m: list[float] = dataclasses.field(default_factory=list)
     yaw_rad: list[float] = dataclasses.field(default_factory=list)
@@ -99,6 +112,7 @@ class Trace:
         self.forward_velocity.append(info["forward_velocity"])
         self.reward.append(reward)
         self.abs_torque_nm.append(np.asarray(info["abs_torque_nm"]))
+        self.torque_limit_nm.append(np.asarray(info["torque_limit_nm"]))
         self.base_x_m.append(float(info["base_pos_m"][0]))
         self.base_y_m.append(float(info["base_pos_m"][1]))
         self.yaw_rad.append(float(gait.yaw(info["base_quat"])))
@@ -109,6 +123,29 @@ class Trace:
 
 def _mean(values: Sequence[float]) -> float | None:
     return float(np.mean(values)) if len(values) else None
+
+
+def torque_headroom(abs_torque_nm: np.ndarray, torque_limit_nm: np.ndarray) -> dict[str, Any]:
+    """Saturation figures of [steps, 12] |actuator force| against [steps, 12] (or [12]) limits,
+    N·m: ``torque_sat`` [12], ``torque_sat_max``, ``torque_sat_joint``, ``torque_p99`` [12] and
+    ``torque_p99_max`` (module table); None for an empty trace."""
+    ratio = np.asarray(abs_torque_nm, np.float64) / np.asarray(torque_limit_nm, np.float64)
+    if ratio.size == 0:
+        return dict.fromkeys(_TORQUE_KEYS)
+    sat = np.mean(ratio >= SAT_FRACTION, axis=0)
+    p99 = np.percentile(ratio, 99, axis=0)
+    return _torque_figures(sat, p99)
+
+
+def _torque_figures(sat: np.ndarray, p99: np.ndarray) -> dict[str, Any]:
+    worst = int(np.argmax(sat))
+    return {
+        "torque_sat": [float(v) for v in sat],
+        "torque_sat_max": float(sat[worst]),
+        "torque_sat_joint": JOINT_NAMES[worst],
+        "torque_p99": [float(v) for v in p99],
+        "torque_p99_max": float(np.max(p99)),
+    }
 
 
 def episode_metrics(
@@ -150,6 +187,10 @@ def episode_metrics(
         "heading_drift_deg": gait.heading_drift_deg([start_yaw_rad, *trace.yaw_rad]),
         "foot_slip": gait.foot_slip(speed, force),
         "torque_var_nm2": float(np.var(settled_torque)) if settled_torque.size else None,
+        **torque_headroom(
+            np.reshape(trace.abs_torque_nm, (steps, -1)),
+            np.reshape(trace.torque_limit_nm, (steps, -1)),
+        ),
     }
 
 
@@ -208,6 +249,13 @@ def summarize(episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
         out[key] = mean(signed, episodes, abs)
     for key in _GAIT_KEYS:
         out[f"{key}_fallen"] = mean(key, fallen)
+    timed = [e for e in episodes if e.get("torque_sat") is not None]
+    if timed:  # every step counts once: episode fractions weighted by their steps
+        weights = np.array([e["steps"] for e in timed], np.float64)
+        sat = np.average([e["torque_sat"] for e in timed], axis=0, weights=weights)
+        out.update(_torque_figures(sat, np.mean([e["torque_p99"] for e in timed], axis=0)))
+    else:
+        out.update(dict.fromkeys(_TORQUE_KEYS))
     return out
 
 

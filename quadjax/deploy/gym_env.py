@@ -48,17 +48,26 @@ def fixed_params(
     ground_friction: float | None = None,
     mass_scale: float = 1.0,
     joint_friction_scale: float = 1.0,
+    payload_kg: float = 0.0,
+    payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> randomize_lib.DomainParams:
     """Deterministic physics: one ground friction μ, one scale for every link mass, one joint-
-    friction scale (the reward's standing COM height follows the masses as in training)."""
+    friction scale, a payload of ``payload_kg`` on the base (its centre ``payload_offset_m`` from
+    the base COM, body frame; ``randomize.with_payload``). The reward's standing COM height follows
+    the masses as in training. Motor strength is the env's own option (``motor_strength``)."""
     nominal = randomize_lib.nominal_params(targets)
     mass = jnp.full(len(targets.link_body_ids), mass_scale, jnp.float32)
     ground = targets.nominal_ground_friction if ground_friction is None else ground_friction
+    payload = None
+    if payload_kg:
+        payload = jnp.asarray([payload_kg, *payload_offset_m], jnp.float32)
+    com = randomize_lib.standing_com_height(mass, targets, payload)
     return randomize_lib.DomainParams(
         joint_friction_scale=nominal.joint_friction_scale * joint_friction_scale,
         link_mass_scale=mass,
         ground_friction=jnp.asarray(ground, jnp.float32),
-        com_height=jnp.asarray(randomize_lib.standing_com_height(mass, targets), jnp.float32),
+        com_height=jnp.asarray(com, jnp.float32),
+        payload=payload,
     )
 
 
@@ -69,7 +78,8 @@ class SpotGymEnv(gymnasium.Env):
     ``cog_dev_in``, ``forward_velocity``, ``torque_term``) and ``com_height_m`` (whole-body COM
     z, m), ``base_pos_m`` ([3] base origin, world), ``base_quat`` ([4] base orientation, wxyz),
     ``base_vel_m_s`` ([3] base origin velocity, world), ``abs_torque_nm`` ([12] |actuator
-    force|), ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed
+    force|), ``torque_limit_nm`` ([12] the actuators' force limits, motor strength included),
+    ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed
     of each foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the
     step's last substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the
     action that drove this step, after the latency queue) and ``time_s``. Feet are in
@@ -96,9 +106,10 @@ class SpotGymEnv(gymnasium.Env):
         camera: str = "track",
     ):
         config = config or EnvConfig()
-        # The run's config randomizes for training; here the flag is the caller's choice.
+        # The run's config randomizes for training; here the flag is the caller's choice, and it
+        # means Table 2 (a run's motor-strength and payload ranges are training margins).
         config = dataclasses.replace(
-            config, randomize=dataclasses.replace(config.randomize, enabled=randomize)
+            config, randomize=dataclasses.replace(config.randomize.table2(), enabled=randomize)
         )
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
@@ -220,6 +231,7 @@ class SpotGymEnv(gymnasium.Env):
             "base_quat": d.qpos[root + 3 : root + 7].copy(),
             "base_vel_m_s": d.qvel[dof : dof + 3].copy(),
             "abs_torque_nm": np.abs(d.actuator_force[idx.actuator_ids]),
+            "torque_limit_nm": self.model.actuator_forcerange[idx.actuator_ids, 1].copy(),
             "foot_force_n": np.array([d.sensordata[sensor[f"{leg}_contact"]][0]
                                       for leg in spot_model.LEG_NAMES]),
             "foot_speed_m_s": self._foot_speeds(),
