@@ -145,6 +145,20 @@ def walker_env(env: EnvConfig | None = None) -> EnvConfig:
     )  # fmt: skip
 
 
+def margin_env(env: EnvConfig) -> EnvConfig:
+    """The margins of docs/gait.md ("Margins") over ``env`` (each a deviation in docs/paper.md):
+    actuator strength ~ U[0.65, 1.1] and a payload of U[0, 18] kg on the base (centre within
+    ± 5 cm of its COM) per episode, ground friction log-uniform on [0.25, 1.2] (Table 2: [0.4,
+    1.2]), up to 3 control steps of action latency, and a torque-headroom penalty (weight 0.5 on
+    the torque beyond 80 % of each joint's limit)."""
+    rand = dataclasses.replace(
+        env.randomize, motor_strength_range=(0.65, 1.1), payload_mass_range=(0.0, 18.0),
+        payload_com_offset=0.05, ground_friction_range=(0.25, 1.2),
+    )  # fmt: skip
+    rew = dataclasses.replace(env.reward, torque_headroom_weight=0.5, torque_headroom_fraction=0.8)
+    return dataclasses.replace(env, randomize=rand, reward=rew, action_latency_max=3)
+
+
 WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
 """Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.3, stays in [0.05, 0.4]."""
 
@@ -158,23 +172,24 @@ def paper() -> RunConfig:
 
 
 def cpu() -> RunConfig:
-    """Sized for ``make train`` on a 2-core CPU in at most 20 minutes: the paper's 1 M steps at 64
-    envs, with the walker options (``walker_env``, ``WALKER_STD``): about 1.2 k env-steps/s on
-    XLA:CPU's one thread, 17 min 25 s for the whole ``make train`` of a fresh clone beside another
-    training run (docs/results/cpu_preset)."""
+    """Sized for ``make train`` on a 2-core CPU: the paper's 1 M steps at 64 envs, with the walker
+    options and the margins (``walker_env``, ``margin_env``, ``WALKER_STD``). About 1.2 k
+    env-steps/s on XLA:CPU's one thread of an idle core (17 min 25 s for the whole ``make train``
+    of a fresh clone, docs/results/cpu_preset); several times slower on a loaded machine."""
     ppo = PPOConfig(num_envs=64, unroll_length=64, total_steps=1_000_000, num_epochs=4,
                     minibatch_size=1024, iterations_per_call=5, **WALKER_STD)  # fmt: skip
-    return RunConfig(env=walker_env(), ppo=ppo,
+    return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
 def gpu() -> RunConfig:
     """Thousands of envs on one accelerator: 4096 envs x 20 steps, 32 minibatches, 4 epochs, 20 M
-    steps, with the walker options (``walker_env``, ``WALKER_STD``)."""
+    steps, with the walker options and the margins (``walker_env``, ``margin_env``,
+    ``WALKER_STD``)."""
     ppo = PPOConfig(num_envs=4096, unroll_length=20, total_steps=20_000_000, num_epochs=4,
                     minibatch_size=2560, max_grad_norm=1.0, iterations_per_call=1,
                     **WALKER_STD)  # fmt: skip
-    return RunConfig(env=walker_env(), ppo=ppo,
+    return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 

@@ -16,9 +16,10 @@ pytestmark = pytest.mark.slow
 
 
 def _tiny_gpu_run(directory):
-    """tools/gpu_run.sh --tiny with two vmapped seeds, bench and scaling left out."""
+    """tools/gpu_run.sh --tiny with two vmapped seeds, bench, ablation and scaling left out (the
+    ablation is more trainings of the same command; its plumbing is checked by hand)."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_RUN_SKIP="bench scaling", GPU_SEEDS="2")  # fmt: skip
+               GPU_RUN_SKIP="bench ablation scaling", GPU_SEEDS="2")  # fmt: skip
     argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
     return {"args": argv, "env": env, "timeout": 600}
 
@@ -66,6 +67,7 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     assert summary["steps"]["train"]["rc"] == 0
     assert summary["steps"]["bench"] == {"skipped": "GPU_RUN_SKIP"}
     assert summary["steps"]["scaling"] == {"skipped": "GPU_RUN_SKIP"}
+    assert summary["steps"]["ablation"] == {"skipped": "GPU_RUN_SKIP"}
     with tarfile.open(out / "gpu_run.tgz") as tar:
         names = tar.getnames()
     assert any(n.endswith("policy_seed1.npz") for n in names)

@@ -6,13 +6,16 @@
 # On the offline CUDA host it installs the carried wheels and prints the card (tools/gpu_setup.sh),
 # then runs, each step under its own deadline so a slow step cannot eat the rest:
 #   a. the bench at 4096 envs with Brax PPO in the same process and the cached-reset lever;
-#   b. a gpu-preset training run (GPU_SEEDS vmapped seeds, default 3), its policies exported
-#      (one .npz per seed) and packed with the run's logs into one file;
+#   b. a gpu-preset training run (GPU_SEEDS vmapped seeds, default 3), and beside it on the same
+#      card the margins ablation: the cpu preset with each tools/margin_variants/*.json (GPU_SEEDS
+#      vmapped seeds each, all at once; docs/gait.md "Margins"), stopped at the step's deadline;
+#      every run's policies exported (one .npz per seed) and packed with the logs into one file;
 #   c. the scaling rows (1 K ... 32 K envs) and the paper preset's 1- and 5-seed rows, if time is left.
 # OUT_DIR gets at most 8 files, none in subfolders: card.txt, bench.json, bench.log, train.log,
 # gpu_run.tgz, scaling.json, scaling.log, summary.json (every step: rc, wall, deadline).
 # --tiny shrinks every step to seconds of work (CPU test: tests/test_gpu_run.py); GPU_RUN_SKIP
-# (e.g. "bench scaling") leaves steps out, GPU_RUN_BUDGET_S sets the whole deadline (540 s).
+# (e.g. "bench ablation scaling") leaves steps out, GPU_RUN_VARIANTS names the ablation's variants
+# (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s).
 set -uo pipefail
 out=${1:?usage: tools/gpu_run.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -41,12 +44,14 @@ if [ "$tiny" = "--tiny" ]; then
   bench_args=(--num-envs 8 --unroll-length 4 --num-minibatches 2 --num-epochs 1 --iterations 1
               --rounds 1 --skip-brax)
   train_args=(--preset smoke)
+  ablation_preset=smoke
   scaling_args=(--num-envs 8 --unroll-length 4 --num-minibatches 2 --num-epochs 1 --iterations 1
                 --rounds 1 --skip-brax --scaling 8,16)
   seeds=${GPU_SEEDS:-2}; a=120; b=240; c=240; budget=${GPU_RUN_BUDGET_S:-900}
 else
   bench_args=(--num-envs 4096 --compare env.reset_mode=cached)
   train_args=(--preset gpu)
+  ablation_preset=cpu
   scaling_args=(--skip-brax --scaling 1024,4096,8192,16384,32768 --paper-seeds 1,5
                 --paper-iterations 30)
   seeds=${GPU_SEEDS:-3}; a=150; b=270; c=540
@@ -57,12 +62,38 @@ step bench "$a" "$out/bench.log" python3 -m quadjax.bench "${bench_args[@]}" \
 
 run=/tmp/quadjax_gpu_run
 rm -rf "$run"
-step train "$b" "$out/train_full.log" python3 -m quadjax.train "${train_args[@]}" \
-  --num-seeds "$seeds" --run-dir "$run" --overwrite
-tr '\r' '\n' < "$out/train_full.log" | grep -v "step/s" | tail -n 400 > "$out/train.log"
+mkdir -p "$run/ablation"
+variants=()
+if [[ " ${GPU_RUN_SKIP:-} " != *" ablation "* ]]; then
+  left=$(( budget - ($(date +%s) - t0) ))
+  abl_limit=$(( b < left - 40 ? b : left - 40 ))
+  for name in ${GPU_RUN_VARIANTS:-$(basename -s .json tools/margin_variants/*.json)}; do
+    cfg=tools/margin_variants/$name.json
+    variants+=("$name")
+    XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s TERM "$abl_limit" python3 -m quadjax.train \
+      --preset "${ablation_preset}" --config "$cfg" --num-seeds "$seeds" \
+      --run-dir "$run/ablation/$name" --overwrite > "$run/ablation/$name.log" 2>&1 &
+  done
+fi
+XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train "$b" "$out/train_full.log" python3 -m quadjax.train \
+  "${train_args[@]}" --num-seeds "$seeds" --run-dir "$run/gpu" --overwrite
+wait  # the ablation runs (each stops at its deadline with a checkpoint)
+if ((${#variants[@]})); then
+  steps+=("\"ablation\": {\"variants\": \"${variants[*]}\", \"deadline_s\": $abl_limit}")
+else
+  steps+=("\"ablation\": {\"skipped\": \"GPU_RUN_SKIP\"}")
+fi
+tr '\r' '\n' < "$out/train_full.log" | grep -v "step/s" | tail -n 300 > "$out/train.log"
 rm -f "$out/train_full.log"
-for ((i = 0; i < seeds; i++)); do
-  python3 -m quadjax.export "$run" "$run/policy_seed$i.npz" --seed-index "$i" >> "$out/train.log" 2>&1
+for name in "${variants[@]}"; do
+  { echo "== ablation $name"; tr '\r' '\n' < "$run/ablation/$name.log" | grep -v "step/s" | tail -n 20; } \
+    >> "$out/train.log"
+done
+for dir in "$run/gpu" "$run"/ablation/*/; do
+  [ -d "$dir/checkpoints" ] || continue
+  for ((i = 0; i < seeds; i++)); do
+    python3 -m quadjax.export "$dir" "$dir/policy_seed$i.npz" --seed-index "$i" >> "$out/train.log" 2>&1
+  done
 done
 tar czf "$out/gpu_run.tgz" --exclude=state --exclude='events.out*' -C /tmp "$(basename "$run")" \
   2>/dev/null || echo "no run to pack" >> "$out/train.log"
