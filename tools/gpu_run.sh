@@ -89,11 +89,11 @@ for name in "${variants[@]}"; do
   { echo "== ablation $name"; tr '\r' '\n' < "$run/ablation/$name.log" | grep -v "step/s" | tail -n 20; } \
     >> "$out/train.log"
 done
-for dir in "$run/gpu" "$run"/ablation/*/; do
-  [ -d "$dir/checkpoints" ] || continue
-  for ((i = 0; i < seeds; i++)); do
-    python3 -m quadjax.export "$dir" "$dir/policy_seed$i.npz" --seed-index "$i" >> "$out/train.log" 2>&1
-  done
+# The ablation runs go back as checkpoints (the CPU evaluates RUN_DIR@SEED_INDEX); the gpu run also
+# as one exported .npz per seed.
+for ((i = 0; i < seeds; i++)); do
+  python3 -m quadjax.export "$run/gpu" "$run/gpu/policy_seed$i.npz" --seed-index "$i" \
+    >> "$out/train.log" 2>&1
 done
 tar czf "$out/gpu_run.tgz" --exclude=state --exclude='events.out*' -C /tmp "$(basename "$run")" \
   2>/dev/null || echo "no run to pack" >> "$out/train.log"
