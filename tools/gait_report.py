@@ -166,15 +166,22 @@ def _policy_report(text: str, conditions: tuple[str, ...], envelope: dict | None
 
 
 def envelope_markdown(envelopes: dict[str, dict], episodes: int) -> str:
-    """Per policy, each axis's margin (the largest perturbation with >= 90 % survival)."""
+    """Per policy, each axis's margin (the largest perturbation with >= 90 % survival) and the
+    mean v_x there (a robot that stands survives too)."""
     axes = list(next(iter(envelopes.values())))
     head = [f"{envlib.AXES[a].label} ({envlib.AXES[a].unit})" for a in axes]
     lines = [f"\nlargest perturbation with >= {envlib.THRESHOLD:.0%} of {episodes} episodes "
-             f"surviving {SECONDS:g} s (-: not even nominal)\n",
+             f"surviving {SECONDS:g} s, and the mean v_x there, m/s (-: not even nominal)\n",
              "| policy | " + " | ".join(head) + " |", "|---" * (len(axes) + 1) + "|"]  # fmt: skip
+
+    def cell(axis: dict) -> str:
+        if axis["margin"] is None:
+            return "-"
+        at = next(c for c in axis["cells"] if c["value"] == axis["margin"])
+        return f"{axis['margin']:g} ({at['forward_velocity']:.2f})"
+
     for label, env in envelopes.items():
-        cells = ["-" if env[a]["margin"] is None else f"{env[a]['margin']:g}" for a in axes]
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | " + " | ".join(cell(env[a]) for a in axes) + " |")
     return "\n".join(lines) + "\n"
 
 
