@@ -1,15 +1,17 @@
 """``python -m quadjax.eval CHECKPOINT``: deploy a trained policy in plain MuJoCo and measure it.
 
 CHECKPOINT is a run directory (its latest checkpoint), one ``checkpoints/<iteration>`` directory,
-or a ``.npz`` written by ``python -m quadjax.export``. Everything else (control loop, action
-mapping, observation layout, normalizer, network) comes from it. Actions are deterministic (the
+or a ``.npz`` or ``.onnx`` written by ``python -m quadjax.export`` (an ``.onnx`` runs in
+onnxruntime). Everything else (control loop, action mapping, observation layout, normalizer,
+network) comes from it. Actions are deterministic (the
 policy mean); physics are nominal and sensors noise-free unless ``--randomize``; latency, motor
 strength, observation noise and pushes are off unless asked for. Metric and option definitions:
 ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds every metric, the table the
 main ones.
 
-Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint, or bad flags (one line on
-stderr); 1 rendering or the viewer failed.
+Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint or policy file (also an
+unknown extension, a file that is not ONNX, a model whose input size is not the env's), or bad
+flags (one line on stderr); 1 rendering or the viewer failed.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m quadjax.eval", description=__doc__.split("\n\n")[0])
-    p.add_argument("checkpoint", help="run dir, checkpoint step dir, or exported .npz")
+    p.add_argument("checkpoint", help="run dir, checkpoint step dir, or exported .npz / .onnx")
     p.add_argument("--episodes", type=int, default=5, help="episodes (per sweep cell too)")
     p.add_argument("--seconds", type=float, default=None,
                    help="episode length, s (default: the run's episode length)")  # fmt: skip
