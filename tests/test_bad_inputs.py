@@ -141,6 +141,7 @@ EXPORT_CASES = [
     ("onto-a-directory", lambda t: str(t), "names a directory"),
     ("into-a-missing-directory", lambda t: str(t / "missing" / "p.npz"), "does not exist"),
     ("trailing-slash", lambda t: str(t / "new") + "/", "names a directory"),
+    ("unknown-extension", lambda t: str(t / "policy.pt"), "unknown output format '.pt'"),
 ]
 
 
