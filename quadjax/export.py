@@ -15,7 +15,7 @@ or ``.onnx`` (``--json``: as one JSON object).
 Exit codes: 0 written (or described); 2 a missing, corrupt or incompatible checkpoint or file, an
 unknown extension, an output path that is a directory, lies in a missing directory or cannot be
 written, or ``onnx`` / ``onnxruntime`` not installed (one line on stderr, nothing written); 1 the
-check failed.
+check failed (or onnxruntime could not run the graph it wrote).
 """
 
 from __future__ import annotations
@@ -148,11 +148,12 @@ def describe_main(path: str, as_json: bool) -> int:
     except LoadError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    if as_json:
-        print(json.dumps(found, indent=2))
-    else:
-        print(f"{found['file']}: {found['format']}")
-        print(contract_lib.describe(found))
+    try:
+        text = json.dumps(found, indent=2) if as_json else contract_lib.describe(found)
+    except (KeyError, TypeError, ValueError) as err:
+        print(f"error: {path}: malformed deployment contract ({err!r})", file=sys.stderr)
+        return 2
+    print(text if as_json else f"{found['file']}: {found['format']}\n{text}")
     return 0
 
 
@@ -217,6 +218,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as err:
         print(f"error: cannot write {out} ({err.strerror})", file=sys.stderr)
         return 2
+    except PolicyFileError as err:  # onnxruntime could not run the graph just written
+        print(f"error: {err}; {out} not written", file=sys.stderr)
+        return 1
     if not gap <= CHECK_TOLERANCE:
         print(f"error: {what} and JAX actions differ by {gap:.2e} > {CHECK_TOLERANCE:g}; "
               f"{out} not written", file=sys.stderr)  # fmt: skip
