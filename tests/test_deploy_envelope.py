@@ -85,3 +85,19 @@ def test_gait_report_writes_the_envelope(spot_smoke_run, tmp_path):
     assert (out / "envelope.png").stat().st_size > 1000
     gait = json.loads((out / "gait.json").read_text())
     assert "torque_sat_max" in gait["smoke@0"]["nominal"]
+    # --combine joins earlier reports without evaluating anything.
+    other = tmp_path / "other"
+    other.mkdir()
+    renamed = {"policies": {"again@0": result["policies"]["smoke@0"]}, "meta": result["meta"]}
+    (other / "envelope.json").write_text(json.dumps(renamed))
+    (other / "gait.json").write_text(json.dumps({"again@0": gait["smoke@0"]}))
+    joint = tmp_path / "joint"
+    cmd = [sys.executable, str(ROOT / "tools" / "gait_report.py"), "--out", str(joint),
+           "--combine", str(out), str(other)]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert set(json.loads((joint / "envelope.json").read_text())["policies"]) == {
+        "smoke@0",
+        "again@0",
+    }
+    assert "again@0" in (joint / "gait.md").read_text() and (joint / "envelope.png").exists()

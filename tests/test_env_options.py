@@ -96,7 +96,7 @@ def test_weaker_motors_and_a_payload_reach_the_physics(env, step, start):
     base = env.index.base_body_id
     assert float(model.body_mass[base]) > env.mj_model.body_mass[base] + 9.9
     # A full-scale action asks for more than the weakened limit: the force stops at S · limit.
-    s1 = step(start, jnp.ones(12))
+    s1 = step(start.replace(latency=jnp.zeros((), jnp.int32)), jnp.ones(12))
     force = np.abs(np.asarray(s1.next_obs[obs_lib.OBS_SLICES["joint_torque"]]))  # the transition's
     limits = env.index.torque_limits
     assert (force <= s * limits + 1e-3).all() and (force > 0.99 * s * limits).any()

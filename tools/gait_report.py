@@ -17,8 +17,9 @@ first seed of each name, ``trajectory.png`` (top-down base path, nominal seed 0)
 
 ``--envelope`` adds, per policy, the envelope of ``quadjax/deploy/envelope.py`` (10 episodes per
 cell unless ``--envelope-episodes``): ``envelope.json``, ``envelope.md`` (each axis's margin) and
-``envelope.png`` (survival against each axis, one line per policy). ``--jobs N`` evaluates N
-policies at a time in separate processes.
+``envelope.png`` (survival and v_x against each axis, one line per policy). ``--jobs N`` evaluates N
+policies at a time in separate processes. ``--combine DIR ...`` evaluates nothing and joins the
+JSON of earlier output directories into one set of tables and one envelope plot.
 """
 
 from __future__ import annotations
@@ -186,28 +187,63 @@ def envelope_markdown(envelopes: dict[str, dict], episodes: int) -> str:
 
 
 def plot_envelope(envelopes: dict[str, dict], out: Path) -> None:
-    """Survival against each axis, one line per policy (``envelope.png``)."""
+    """Survival (top) and mean v_x (bottom) against each axis, one line per policy
+    (``envelope.png``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     axes = list(next(iter(envelopes.values())))
-    fig, grid = plt.subplots(1, len(axes), figsize=(3.2 * len(axes), 3.2), sharey=True)
-    for ax, name in zip(np.atleast_1d(grid), axes, strict=True):
+    fig, grid = plt.subplots(2, len(axes), figsize=(3.2 * len(axes), 5.6), sharey="row",
+                             squeeze=False)  # fmt: skip
+    for col, name in enumerate(axes):
+        top, bottom = grid[0, col], grid[1, col]
         for label, env in envelopes.items():
             cells = env[name]["cells"]
-            ax.plot([c["value"] for c in cells], [c["survival_rate"] for c in cells], "o-",
-                    label=label, ms=3)  # fmt: skip
-        ax.axhline(envlib.THRESHOLD, color="gray", lw=0.8, ls="--")
+            x = [c["value"] for c in cells]
+            top.plot(x, [c["survival_rate"] for c in cells], "o-", label=label, ms=3)
+            bottom.plot(x, [c["forward_velocity"] for c in cells], "o-", label=label, ms=3)
+        top.axhline(envlib.THRESHOLD, color="gray", lw=0.8, ls="--")
         axis = envlib.AXES[name]
-        ax.set(xlabel=f"{axis.label}, {axis.unit}", ylim=(-0.05, 1.05))
+        top.set(ylim=(-0.05, 1.05))
+        bottom.set(xlabel=f"{axis.label}, {axis.unit}")
         if axis.values[-1] < axis.values[0]:
-            ax.invert_xaxis()  # harder to the right on every panel
-    np.atleast_1d(grid)[0].set_ylabel("survival (20 s)")
-    np.atleast_1d(grid)[-1].legend(fontsize=6)
+            top.invert_xaxis()  # harder to the right on every panel
+            bottom.invert_xaxis()
+    grid[0, 0].set_ylabel("survival (20 s)")
+    grid[1, 0].set_ylabel("mean v_x, m/s")
+    grid[0, -1].legend(fontsize=6)
     fig.tight_layout()
     fig.savefig(out / "envelope.png", dpi=110)
+
+
+def combine(dirs: list[Path], out: Path) -> int:
+    """The joint ``gait.json`` / ``gait.md`` and ``envelope.json`` / ``envelope.md`` /
+    ``envelope.png`` of earlier report directories (same episodes per cell)."""
+    out.mkdir(parents=True, exist_ok=True)
+    results, envelopes, meta = {}, {}, None
+    for d in dirs:
+        results.update(json.loads((d / "gait.json").read_text()))
+        if (d / "envelope.json").exists():
+            env = json.loads((d / "envelope.json").read_text())
+            if meta is not None and env["meta"] != meta:
+                raise SystemExit(f"error: {d} has another envelope setting: {env['meta']}")
+            meta = env["meta"]
+            envelopes.update(env["policies"])
+    (out / "gait.json").write_text(json.dumps(results, indent=1) + "\n")
+    md = markdown({k: {c: v.get(c, {}) for c in CONDITIONS} for k, v in results.items()})
+    (out / "gait.md").write_text(md)
+    print(md)
+    if envelopes:
+        (out / "envelope.json").write_text(
+            json.dumps({"meta": meta, "policies": envelopes}, indent=1) + "\n"
+        )  # fmt: skip
+        emd = envelope_markdown(envelopes, meta["episodes"])
+        (out / "envelope.md").write_text(emd)
+        print(emd)
+        plot_envelope(envelopes, out)
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -223,8 +259,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--envelope-episodes", type=int, default=10,
                         help="episodes per envelope cell")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=1, help="policies evaluated in parallel")
-    parser.add_argument("policies", nargs="+", help="NAME=CHECKPOINT[@SEED_INDEX]")
+    parser.add_argument("--combine", nargs="+", metavar="DIR", default=None,
+                        help="evaluate nothing: join the gait.json and envelope.json of earlier "
+                             "--out DIRs into --out's tables and envelope plot")  # fmt: skip
+    parser.add_argument("policies", nargs="*", help="NAME=CHECKPOINT[@SEED_INDEX]")
     args = parser.parse_args(argv)
+    if args.combine:
+        return combine([Path(d) for d in args.combine], Path(args.out))
+    if not args.policies:
+        raise SystemExit("error: give NAME=CHECKPOINT[@SEED_INDEX] policies or --combine DIR ...")
     conditions = tuple(c for c in args.conditions.split(",") if c)
     axes = tuple(a for a in args.envelope_axes.split(",") if a)
     bad = [c for c in conditions if c not in CONDITIONS] + [a for a in axes if a not in envlib.AXES]
