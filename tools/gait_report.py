@@ -78,13 +78,17 @@ def _spec(text: str) -> tuple[str, str, int]:
     return name, path, int(seed or 0)
 
 
+def _episode_steps(bundle) -> int:
+    """Control steps of one ``SECONDS`` episode of the bundle's env."""
+    return round(SECONDS / bundle.config.env.ctrl_dt)
+
+
 def run_conditions(bundle, conditions=CONDITIONS) -> dict[str, dict]:
     out = {}
     for cond, opts in conditions.items():
         opts = dict(opts)
         episodes = opts.pop("episodes")
-        steps = round(SECONDS / bundle.config.env.ctrl_dt)
-        env = SpotGymEnv(bundle.config.env, episode_steps=steps, **opts)
+        env = SpotGymEnv(bundle.config.env, episode_steps=_episode_steps(bundle), **opts)
         with contextlib.redirect_stdout(io.StringIO()):
             eps = ev.evaluate(env, bundle.policy, episodes, SECONDS, seed=0)
         env.close()
@@ -99,7 +103,7 @@ def run_conditions(bundle, conditions=CONDITIONS) -> dict[str, dict]:
 
 def trace(bundle) -> dict[str, np.ndarray]:
     """Base xy and COM height of nominal seed 0 (the table's first episode)."""
-    env = SpotGymEnv(bundle.config.env, episode_steps=round(SECONDS / bundle.config.env.ctrl_dt))
+    env = SpotGymEnv(bundle.config.env, episode_steps=_episode_steps(bundle))
     obs, info = env.reset(seed=0)
     xy, com, t = [info["base_pos_m"][:2]], [info["com_height_m"]], [0.0]
     done = False
@@ -157,8 +161,7 @@ def _policy_report(text: str, conditions: tuple[str, ...], envelope: dict | None
            "gait": run_conditions(bundle, {c: CONDITIONS[c] for c in conditions}),
            "trace": trace(bundle)}  # fmt: skip
     if envelope is not None:
-        steps = round(SECONDS / bundle.config.env.ctrl_dt)
-        env = SpotGymEnv(bundle.config.env, episode_steps=steps)
+        env = SpotGymEnv(bundle.config.env, episode_steps=_episode_steps(bundle))
         run_cell = envlib.cell_runner(env, bundle.policy, envelope["episodes"], SECONDS)
         axes = [envlib.AXES[a] for a in envelope["axes"]]
         out["envelope"] = ev.clean_json(envlib.search(run_cell, axes, envlib.THRESHOLD))

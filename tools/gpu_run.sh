@@ -9,7 +9,8 @@
 #   b. a gpu-preset training run (GPU_SEEDS vmapped seeds, default 3), and beside it on the same
 #      card the margins ablation: the cpu preset with each tools/margin_variants/*.json (GPU_SEEDS
 #      vmapped seeds each, all at once; docs/gait.md "Margins"), stopped at the step's deadline;
-#      every run's policies exported (one .npz per seed) and packed with the logs into one file;
+#      every run packed with the logs into one file (the ablation runs as checkpoints, evaluated
+#      as RUN_DIR@SEED_INDEX; the gpu run also as one exported .npz per seed);
 #   c. the scaling rows (1 K ... 32 K envs) and the paper preset's 1- and 5-seed rows, if time is left.
 # OUT_DIR gets at most 8 files, none in subfolders: card.txt, bench.json, bench.log, train.log,
 # gpu_run.tgz, scaling.json, scaling.log, summary.json (every step: rc, wall, deadline).

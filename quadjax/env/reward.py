@@ -211,8 +211,6 @@ def shaping_reward(
         return jnp.zeros(jnp.shape(terminated), jnp.float32), {}
     if "torque_headroom" in weights and joint_torque is None:
         raise ValueError("torque_headroom_weight needs joint_torque and torque_limits")
-    if "torque_headroom" not in weights:
-        joint_torque = None
     terms = shaping_terms(base_quat, base_velocity, action, last_action, terminated,
                           joint_torque, torque_limits, config.torque_headroom_fraction)  # fmt: skip
     total, contributions = combine({k: terms[k] for k in weights}, weights)
