@@ -8,7 +8,9 @@
   ``iteration``, ``env_steps``, ``wall_s``.
 
 Saves are synchronous and orbax commits each one by an atomic rename, so a process killed mid-save
-leaves the previous checkpoints valid. A checkpoint damaged afterwards (a truncated file) is skipped
+leaves the previous checkpoints valid. In a run of several processes each process's ``Checkpointer``
+works ``alone`` (orbax confined to that process): process 0 saves the state gathered to its host,
+every process restores it. A checkpoint damaged afterwards (a truncated file) is skipped
 by ``restore_newest``, which resumes from the newest intact one. Any path problem, mismatch or
 failed write raises ``CheckpointError``.
 """
@@ -41,10 +43,18 @@ class CheckpointError(RuntimeError):
     """A checkpoint is missing, unreadable, or does not match what is asked of it."""
 
 
-def _manager(directory: Path, max_to_keep: int | None = None, create: bool = False):
+def _manager(
+    directory: Path, max_to_keep: int | None = None, create: bool = False, alone: bool = False
+):
+    """An orbax manager; ``alone``: confined to this process (no barriers with the others)."""
+    multi = ocp.options.MultiprocessingOptions()
+    if alone:
+        me = jax.process_index()
+        multi = ocp.options.MultiprocessingOptions(primary_host=me, active_processes={me})
     options = ocp.CheckpointManagerOptions(
-        max_to_keep=max_to_keep, create=create, enable_async_checkpointing=False
-    )
+        max_to_keep=max_to_keep, create=create, enable_async_checkpointing=False,
+        multiprocessing_options=multi,
+    )  # fmt: skip
     return ocp.CheckpointManager(directory, options=options)
 
 
@@ -70,11 +80,16 @@ def _unflat(flat: dict[str, Any], like: Any) -> Any:
 
 
 class Checkpointer:
-    """Writes and reads the checkpoints of one run directory."""
+    """Writes and reads the checkpoints of one run directory.
 
-    def __init__(self, run_dir: Path | str, max_to_keep: int | None = None):
+    ``alone``: this process reads and writes without the other processes of the run (their arrays
+    must be whole in this process's memory); only process 0 creates the directory.
+    """
+
+    def __init__(self, run_dir: Path | str, max_to_keep: int | None = None, alone: bool = False):
         self.directory = Path(run_dir).absolute() / CHECKPOINT_DIR
-        self._mngr = _manager(self.directory, max_to_keep, create=True)
+        create = not alone or jax.process_index() == 0
+        self._mngr = _manager(self.directory, max_to_keep, create=create, alone=alone)
 
     def latest_step(self) -> int | None:
         """Newest committed checkpoint (its iteration), or None."""

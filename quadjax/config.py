@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from quadjax.env.config import EnvConfig
+from quadjax.hosts import Launch
 from quadjax.ppo.config import PPOConfig
 from quadjax.ppo.toy_env import PointMassConfig
 
@@ -54,15 +55,13 @@ class LoopConfig:
     log_every: int = 10
     """Print a metrics line and write TensorBoard scalars every this many iterations."""
     devices: int = 1
-    """Devices to split the env batch and minibatches over (data parallel; 0: all); num_envs and
-    minibatch_size are global and must divide by it (docs/distributed.md)."""
-    coordinator_address: str = ""
-    """host:port of process 0 of a multi-host run (starts jax.distributed; empty: one process,
-    or QUADJAX_COORDINATOR_ADDRESS)."""
-    num_processes: int = 0
-    """Processes of a multi-host run (0: QUADJAX_NUM_PROCESSES)."""
-    process_id: int = -1
-    """This process's index in a multi-host run (-1: QUADJAX_PROCESS_ID)."""
+    """Devices to split the env batch and minibatches over (data parallel; 0: all, of every
+    process); num_envs and minibatch_size are global and must divide by it (docs/distributed.md)."""
+
+    REMOVED = ("coordinator_address", "num_processes", "process_id")
+    """Fields of configs written before these became the launch flags ``--coordinator``,
+    ``--num-processes``, ``--process-id`` (they differ between the processes of one run);
+    ignored when such a config is read."""
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first inconsistent field."""
@@ -255,6 +254,8 @@ def merge(config: Any, updates: dict[str, Any], where: str = "config") -> Any:
     hints = _hints(type(config))
     changes = {}
     for name, value in updates.items():
+        if name in getattr(type(config), "REMOVED", ()):
+            continue
         if name not in hints:
             raise ConfigError(f"{where}: unknown field {name!r}")
         current = getattr(config, name)
@@ -376,6 +377,13 @@ def build_parser(prog: str = "python -m quadjax.train") -> argparse.ArgumentPars
                      help="continue the run in --run-dir from its latest checkpoint")  # fmt: skip
     run.add_argument("--overwrite", action="store_true",
                      help="delete an existing --run-dir and start over")  # fmt: skip
+    hosts = parser.add_argument_group("several processes (docs/distributed.md)")
+    docs = field_docs(Launch)
+    hosts.add_argument("--coordinator", default="", metavar="HOST:PORT", help=docs["coordinator"])
+    for name, metavar in ("num_processes", "N"), ("process_id", "I"), ("heartbeat_timeout_s", "S"):
+        default = getattr(Launch(), name)
+        hosts.add_argument(_flag(name.removesuffix("_s")), dest=name, type=int, default=default,
+                           metavar=metavar, help=f"{docs[name]} (default: {default})")  # fmt: skip
     all_leaves = leaves()
     counts: dict[str, int] = {}
     for leaf in all_leaves:
@@ -401,14 +409,17 @@ class Invocation:
     overwrite: bool
     overrides: dict[str, Any]
     """Explicitly given fields, dotted path -> raw value (already parsed by argparse)."""
+    launch: Launch = Launch()
+    """This process's part in a multi-process run (quadjax/hosts.py)."""
 
 
 def parse_args(argv: list[str] | None = None) -> Invocation:
     """Parse the command line (exits 2 with one line on malformed flags, 0 on --help)."""
     ns = vars(build_parser().parse_args(argv))
+    launch = Launch(**{f.name: ns.pop(f.name) for f in dataclasses.fields(Launch)})
     meta = ("preset", "config", "resume", "overwrite")
     overrides = {k: v for k, v in ns.items() if k not in meta}
-    return Invocation(ns["preset"], ns["config"], ns["resume"], ns["overwrite"], overrides)
+    return Invocation(ns["preset"], ns["config"], ns["resume"], ns["overwrite"], overrides, launch)
 
 
 def nest(overrides: dict[str, Any]) -> dict[str, Any]:

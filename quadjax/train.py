@@ -9,7 +9,9 @@ run (nothing touched); 2 invalid input, a busy, read-only or unusable run dir, o
 checkpoint to resume (one line on stderr, nothing written); 1 a non-finite loss or parameter
 (training stops, the last good checkpoint stays as it was); 74 a write to the run dir failed
 mid-run (disk full; the last checkpoint is named); 130 / 143 stopped by SIGINT / SIGTERM after
-writing a checkpoint and ``summary.json`` (``--resume`` continues exactly).
+writing a checkpoint and ``summary.json`` (``--resume`` continues exactly). In a run of several
+processes (``--coordinator``, docs/distributed.md) process 0 alone writes the run dir; when one
+process is lost the others stop with one line and exit code 134 (``quadjax.hosts``).
 
 ``env_steps`` counts environment steps per seed (the x axis of learning curves); ``sps`` counts the
 steps of all seeds per second of the jitted call (throughput, compilation excluded). With
@@ -29,7 +31,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from quadjax import provenance, rundir
+from quadjax import hosts, provenance, rundir
 from quadjax.checkpoint import Checkpointer, CheckpointError
 from quadjax.config import (
     ConfigError,
@@ -44,12 +46,11 @@ from quadjax.config import (
     save_json,
     to_dict,
 )
-from quadjax.ppo.distributed import initialize, make_parallel_train
+from quadjax.ppo.distributed import make_parallel_train
 from quadjax.ppo.toy_env import PointMass
 
 RESUMABLE = ("ppo.total_steps", "loop.run_dir", "loop.checkpoint_every", "loop.log_every",
-             "loop.max_checkpoints", "loop.devices", "loop.coordinator_address",
-             "loop.num_processes", "loop.process_id")  # fmt: skip
+             "loop.max_checkpoints", "loop.devices")  # fmt: skip
 """Fields a ``--resume`` may change; any other differing flag is an error (it would not be the
 same run). The device layout may change: results differ only by float32 summation order."""
 
@@ -174,13 +175,11 @@ def train(config: RunConfig, resume: bool = False, env: Any = None, overwrite: b
         )
     except ValueError as err:
         raise ConfigError(first_line(err)) from None
-    # Several processes (hosts): all take part in the program and in orbax's checkpoints, only
-    # process 0 locks the run dir and writes the run's files, bar and log lines.
+    # Several processes (hosts): all take part in the program, process 0 alone locks the run dir
+    # and writes its files (checkpoints of the state gathered from all), its bar and log lines.
     lead = lead_process()
     lock = rundir.open_run_dir(run_dir, resume, overwrite) if lead else None
     try:
-        if not lead:
-            run_dir.mkdir(parents=True, exist_ok=True)
         return _run(config, env, trainer, resume, lead)
     finally:
         if lock is not None:
@@ -231,7 +230,8 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
     ppo, loop = config.ppo, config.loop
     run_dir = Path(loop.run_dir)
     key = jax.random.PRNGKey(loop.seed)
-    ckpt = Checkpointer(run_dir, max_to_keep=loop.max_checkpoints)
+    several = jax.process_count() > 1
+    ckpt = Checkpointer(run_dir, max_to_keep=loop.max_checkpoints, alone=several)
 
     t0 = time.perf_counter()
     start, wall_offset, last_saved = 0, 0.0, None
@@ -245,7 +245,13 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
         print(f"resuming from iteration {start} ({ckpt.directory / str(last_saved)})",
               file=sys.stderr)  # fmt: skip
     else:
+        if several:  # every process compiled before any runs it (hosts.barrier says why)
+            trainer.init.lower(key).compile()
+            hosts.barrier("init compiled")
         state = jax.block_until_ready(trainer.init(key))
+    if several and len(set(starts := hosts.gather_ints(start, "started"))) > 1:
+        raise ConfigError(f"the processes start from different iterations {starts}: every "
+                          f"process must see the same run dir {run_dir}")  # fmt: skip
     init_s = time.perf_counter() - t0
     rows_path = run_dir / "metrics.jsonl"
     kept = _write_run_files(config, run_dir, resume, start) if lead else []
@@ -255,6 +261,7 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
     t0 = time.perf_counter()
     trainer.iteration.lower(state).compile()
     compile_s = time.perf_counter() - t0
+    hosts.barrier("iteration compiled")
     if lead:
         print(f"compiled the training iteration ({ppo.iterations_per_call} per call) in "
               f"{compile_s:.1f} s", file=sys.stderr)  # fmt: skip
@@ -269,9 +276,12 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
     done, status, last_row = start, 0, (kept[-1] if kept else None)
     failure: Exception | None = None
 
-    def save(step: int, wall: float) -> Path:
+    def save(step: int, wall: float) -> None:
         info = {"iteration": step, "env_steps": step * per_iter, "wall_s": wall}
-        return ckpt.save(step, state, {**meta, **info})
+        hosts.barrier(f"checkpoint {step}")
+        whole = trainer.gather(state)  # several processes: a collective, so every process calls it
+        if lead:
+            ckpt.save(step, whole, {**meta, **info})
 
     # Signals are caught from here on, between jitted calls; before (during the compile) a signal
     # ends the process at once and loses nothing that the last checkpoint does not hold. Not in a
@@ -387,12 +397,20 @@ def main(argv: list[str] | None = None) -> int:
               f"{summary.get('env_steps', 0):,} env steps); nothing to do: {evaluate}train on "
               "with a larger --total-steps", file=sys.stderr)  # fmt: skip
         return 0
-    initialize(config.loop.coordinator_address, config.loop.num_processes, config.loop.process_id)
+    try:
+        several = hosts.initialize(inv.launch, str(run_dir))
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
     try:
         return train(config, resume=resume, overwrite=inv.overwrite)
     except ConfigError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except jax.errors.JaxRuntimeError as err:
+        if several:  # a collective or barrier failed: another process is gone
+            hosts.lost(err, inv.launch, str(run_dir))
+        raise
 
 
 if __name__ == "__main__":

@@ -66,19 +66,6 @@ def test_run_writes_every_artifact(four):
     assert summary["status"] == "ok" and summary["compile_s"] > 0
 
 
-def test_only_process_zero_writes_run_files(tmp_path, monkeypatch, capsys):
-    # A non-lead process of a multi-host run takes part in checkpoints only. (Orbax itself keeps
-    # seeing process 0 here: a single process that believed otherwise would wait for a leader.)
-    import quadjax.train
-
-    monkeypatch.setattr(quadjax.train, "lead_process", lambda: False)
-    assert main([*TOY, "--run-dir", str(tmp_path), "--total-steps", str(2 * PER_ITER)]) == 0
-    files = sorted(p.name for p in tmp_path.iterdir())
-    assert files == ["checkpoints"], files
-    assert checkpoint.locate(tmp_path)[1] == 2
-    assert capsys.readouterr().out == ""
-
-
 def test_resume_continues_exactly(four, tmp_path):
     assert main([*TOY, "--run-dir", str(tmp_path), "--total-steps", str(2 * PER_ITER)]) == 0
     assert [r["iteration"] for r in rows(tmp_path)] == [1, 2]

@@ -19,15 +19,16 @@ Results on N devices equal those on one device up to the order of float32 sums (
 sums, then an all-reduce), see tests/test_distributed.py. One device builds no mesh at all: the
 trainer is exactly ``make_train``'s.
 
-Several hosts: call ``initialize(...)`` (``jax.distributed.initialize``) in every process before
-anything else touches JAX; ``jax.devices()`` then lists the devices of all hosts and the mesh spans
-them (docs/distributed.md).
+Several processes (hosts): once ``jax.distributed`` has started (``quadjax.hosts.initialize``,
+before anything else touches JAX), ``jax.devices()`` lists the devices of every process and the mesh
+spans them all; every process runs the same program on its own devices. ``gather`` brings the state
+whole onto every process's host (for a checkpoint that process 0 writes alone) and ``place`` lays a
+restored one out again (docs/distributed.md).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 from collections.abc import Callable
 from typing import Any
 
@@ -46,10 +47,17 @@ DATA_AXIS = "data"
 
 
 def select_devices(devices: int) -> list[jax.Device]:
-    """The first ``devices`` of ``jax.devices()`` (all of them for 0); ``ValueError`` if too few."""
+    """The first ``devices`` of ``jax.devices()`` (all of them for 0); ``ValueError`` if too few,
+    or, in a run of several processes, if not all (each process computes on its own devices)."""
     available = jax.devices()
     if devices < 0:
         raise ValueError(f"devices must be >= 0 (0: all), got {devices}")
+    processes = jax.process_count()
+    if processes > 1 and devices not in (0, len(available)):
+        raise ValueError(
+            f"a run of {processes} processes uses the devices of all of them: pass --devices 0 "
+            f"(all {len(available)}), not {devices}"
+        )
     if devices > len(available):
         raise ValueError(
             f"asked for {devices} devices, only {len(available)} available "
@@ -123,8 +131,28 @@ class ParallelTrainer(Trainer):
         return 1 if self.mesh is None else self.mesh.size
 
     def place(self, state: TrainState) -> TrainState:
-        """``state`` (e.g. restored from a checkpoint onto one device) laid out over the mesh."""
-        return state if self.sharding is None else jax.device_put(state, self.sharding)
+        """``state`` (e.g. restored from a checkpoint onto one device or into host memory) laid
+        out over the mesh. Several processes: each passes the same whole state and keeps the
+        shards of its own devices."""
+        if self.sharding is None:
+            return state
+        if jax.process_count() == 1:
+            return jax.device_put(state, self.sharding)
+
+        def one(x: Any, sharding: NamedSharding) -> jax.Array:
+            whole = np.asarray(x)
+            return jax.make_array_from_callback(whole.shape, sharding, lambda index: whole[index])
+
+        return jax.tree.map(one, state, self.sharding)
+
+    def gather(self, state: TrainState) -> TrainState:
+        """``state`` whole, as numpy arrays in every process's memory, in a run of several
+        processes (a collective: every process calls it); else ``state`` itself."""
+        if jax.process_count() == 1:
+            return state
+        from jax.experimental import multihost_utils
+
+        return multihost_utils.process_allgather(state, tiled=True)
 
 
 def make_parallel_train(
@@ -160,28 +188,3 @@ def make_parallel_train(
         mesh=mesh,
         sharding=sharding,
     )
-
-
-# ---------------------------------------------------------------------------------------- HOSTS
-
-
-def initialize(coordinator_address: str = "", num_processes: int = 0, process_id: int = -1) -> bool:
-    """Start ``jax.distributed`` for a multi-host run, if asked; returns whether it started.
-
-    Each argument left at its default is read from ``QUADJAX_COORDINATOR_ADDRESS``,
-    ``QUADJAX_NUM_PROCESSES`` and ``QUADJAX_PROCESS_ID``. Nothing happens unless a coordinator
-    address (``host:port`` of process 0) is given. Must run before any other JAX call.
-    """
-    env = os.environ
-    address = coordinator_address or env.get("QUADJAX_COORDINATOR_ADDRESS", "")
-    if not address:
-        return False
-    count = num_processes or int(env.get("QUADJAX_NUM_PROCESSES", "0"))
-    pid = process_id if process_id >= 0 else int(env.get("QUADJAX_PROCESS_ID", "-1"))
-    if count < 1 or not 0 <= pid < count:
-        raise ValueError(
-            f"a multi-host run needs num_processes >= 1 and 0 <= process_id < num_processes, "
-            f"got num_processes={count}, process_id={pid}"
-        )
-    jax.distributed.initialize(coordinator_address=address, num_processes=count, process_id=pid)
-    return True
