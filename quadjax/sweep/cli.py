@@ -22,6 +22,7 @@ from quadjax.config import ConfigError, RunConfig, merge, nest, preset
 from quadjax.sweep import report
 from quadjax.sweep.space import ObjectiveConfig, SearchSpace, parse_fixed
 from quadjax.sweep.study import (
+    HEARTBEAT_S,
     StudyError,
     Sweep,
     finished_count,
@@ -88,6 +89,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="URL",
         help="Optuna RDB URL (default: sqlite:///SWEEP_DIR/study.db); share one "
         "PostgreSQL/MySQL URL between workers for a distributed study",
+    )
+    p.add_argument(
+        "--heartbeat",
+        type=int,
+        default=HEARTBEAT_S,
+        metavar="SECONDS",
+        help=f"seconds between a running trial's heartbeats (default {HEARTBEAT_S}); a trial "
+        "silent for 3 of them (a killed worker) is failed and retried once",
     )
     p.add_argument("--study-name", default=None, help="study name (default: quadjax-PRESET)")
     p.add_argument(
@@ -173,8 +182,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     started = time.perf_counter()
     try:
-        if args.trials < 1 or args.trials_per_program < 1:
-            raise ConfigError("--trials and --trials-per-program must be >= 1")
+        if args.trials < 1 or args.trials_per_program < 1 or args.heartbeat < 1:
+            raise ConfigError("--trials, --trials-per-program and --heartbeat must be >= 1")
         config, train_total = base_config(args)
         objective = ObjectiveConfig(**{f.name: getattr(args, f.name)
                                        for f in dataclasses.fields(ObjectiveConfig)})  # fmt: skip
@@ -200,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         warmup = config.ppo.num_iterations // 4 if warmup is None else warmup
         pruner = optuna.pruners.MedianPruner(n_startup_trials=args.prune_startup_trials,
                                              n_warmup_steps=warmup)  # fmt: skip
-        storage = open_storage(url, heartbeat=args.trials_per_program == 1)
+        storage = open_storage(url, args.trials_per_program == 1, args.heartbeat)
         study = open_study(storage, name, sweep, sampler, pruner, train_total)
     except (ConfigError, StudyError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)

@@ -31,8 +31,9 @@ from quadjax.sweep.trials import TrialResult, run_group, structure_of
 
 FINISHED = (TrialState.COMPLETE, TrialState.PRUNED)
 HEARTBEAT_S = 60
-"""Seconds between a running trial's heartbeats; a trial silent for 3 of them (a killed worker)
-is marked failed by the next worker that starts a trial, and retried once with the same values."""
+"""Default seconds between a running trial's heartbeats (``--heartbeat``); a trial silent for 3 of
+them (a killed worker) is marked failed by the next worker that starts a trial, and retried once
+with the same values."""
 SCHEMA_RETRIES = 5
 """Attempts to open a server database whose schema another worker is creating (sqlite files are
 opened under a file lock instead, see ``open_storage``)."""
@@ -102,15 +103,20 @@ def _schema_lock(url: str) -> contextlib.AbstractContextManager[Any]:
 
 
 def _schema_race(err: Exception) -> bool:
-    """Whether ``err`` is what a worker sees when another one created the schema meanwhile."""
-    if isinstance(err, sqlalchemy.exc.IntegrityError):  # duplicate alembic_version row
+    """Whether ``err`` is what a worker sees when another one created the schema meanwhile: a
+    duplicate row (``alembic_version``, PostgreSQL's type catalogue) or an existing table (an
+    ``OperationalError`` from SQLite, a ``ProgrammingError`` from PostgreSQL)."""
+    if isinstance(err, sqlalchemy.exc.IntegrityError):
         return True
-    return isinstance(err, sqlalchemy.exc.OperationalError) and "already exists" in str(err)
+    existing = (sqlalchemy.exc.OperationalError, sqlalchemy.exc.ProgrammingError)
+    return isinstance(err, existing) and "already exists" in str(err)
 
 
-def open_storage(url: str, heartbeat: bool = True) -> optuna.storages.RDBStorage:
-    """An RDB storage, with heartbeats for ``study.optimize`` workers (the ask / tell loop cannot
-    send them); ``StudyError`` if it cannot be reached or created.
+def open_storage(
+    url: str, heartbeat: bool = True, heartbeat_s: int = HEARTBEAT_S
+) -> optuna.storages.RDBStorage:
+    """An RDB storage, with heartbeats every ``heartbeat_s`` for ``study.optimize`` workers (the
+    ask / tell loop cannot send them); ``StudyError`` if it cannot be reached or created.
 
     Any number of workers may open one fresh storage at the same time: a sqlite file is opened
     under a file lock, and a server database is retried while another worker creates its schema.
@@ -122,7 +128,7 @@ def open_storage(url: str, heartbeat: bool = True) -> optuna.storages.RDBStorage
         with warnings.catch_warnings():  # heartbeats are "experimental" since Optuna 2.8
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             retry = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=1)
-            beats = dict(heartbeat_interval=HEARTBEAT_S, grace_period=3 * HEARTBEAT_S,
+            beats = dict(heartbeat_interval=heartbeat_s, grace_period=3 * heartbeat_s,
                          heartbeat_stale_trial_callback=retry)  # fmt: skip
             for attempt in range(SCHEMA_RETRIES):
                 try:
@@ -199,7 +205,6 @@ def _worker() -> str:
 
 def _record(trial: optuna.Trial, result: TrialResult, wall_s: float) -> float | None:
     """Store a result's attributes on ``trial``; its score, or None if it must not complete."""
-    trial.set_user_attr("worker", _worker())
     trial.set_user_attr("iterations", result.iterations)
     trial.set_user_attr("wall_s", round(wall_s, 2))
     for name, value in result.figures.items():
@@ -228,6 +233,7 @@ def run_sequential(study: optuna.Study, sweep: Sweep) -> int:
     def objective(trial: optuna.Trial) -> float:
         nonlocal ran
         ran += 1
+        trial.set_user_attr("worker", _worker())  # from the start, so a crashed trial shows it
         params = suggest(trial, sweep.distributions)
         t0 = time.perf_counter()
 
@@ -262,6 +268,7 @@ def run_batched(study: optuna.Study, sweep: Sweep) -> int:
             if i:
                 study.enqueue_trial({k: asked[0][1][k] for k in STRUCTURAL})
             trial = study.ask()
+            trial.set_user_attr("worker", _worker())
             asked.append((trial, suggest(trial, sweep.distributions)))
         ran += len(asked)
         told: set[int] = set()
