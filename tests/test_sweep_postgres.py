@@ -4,8 +4,9 @@ A throw-away server (Debian's binaries, ``/usr/lib/postgresql/*/bin``) runs on a
 port from a temporary data directory, as an unprivileged user (``initdb`` refuses root: as root
 the server runs as ``nobody``), and is stopped at the end. Two workers start on the fresh database
 at once; worker A is killed (SIGKILL) in the middle of its first trial; worker B finishes the
-study. A third worker, started once A's trial has missed 3 heartbeats (``--heartbeat 1``), finds
-the study usable: the killed trial is failed and retried once with its values. The winner's
+study. A third worker (in the test process, which has the trial programs compiled already),
+started once A's trial has missed 3 heartbeats (``--heartbeat 1``), finds the study usable: the
+killed trial is failed and retried once with its values. The winner's
 ``best_config.json`` trains.
 
 Without the server's binaries the tests skip with a reason that starts ``PostgreSQL
@@ -16,6 +17,8 @@ cache then already holds.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import os
 import pwd
@@ -34,6 +37,7 @@ from optuna.trial import TrialState
 from test_sweep import EVAL, FIXED, TOY
 
 from quadjax import checkpoint, train
+from quadjax.sweep.cli import main
 from quadjax.sweep.study import open_storage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -142,7 +146,8 @@ def running_trial_of(study_storage, pid: int) -> optuna.trial.FrozenTrial | None
 
 @pytest.fixture(scope="module")
 def sweep(postgres_url, tmp_path_factory):
-    """Workers A and B at once; A killed mid-trial; B finishes; C later, with one more trial."""
+    """Workers A and B at once; A killed mid-trial; B finishes; C (in this process) later, with
+    one more trial."""
     cfg = tmp_path_factory.mktemp("pgcfg") / "toy.json"
     cfg.write_text(json.dumps(TOY))
     args = ["--preset", "smoke", "--config", str(cfg), *EVAL, *FIXED,
@@ -168,19 +173,35 @@ def sweep(postgres_url, tmp_path_factory):
                 p.kill()
     # until A's trial has missed its heartbeats for the grace period (3 heartbeats)
     time.sleep(max(0.0, 3 * HEARTBEAT_S + 1.0 - (time.monotonic() - killed_at)))
-    c = worker([*args, "--trials", str(TARGET + 1)], dirs["c"], 3, postgres_url)
-    c_out = c.communicate(timeout=240)
+    # C: a worker in this process (whose compiled trial programs tests/test_sweep.py left)
+    c_args = [
+        *args,
+        "--trials",
+        str(TARGET + 1),
+        "--storage",
+        postgres_url,
+        "--study-name",
+        STUDY,
+        "--sweep-dir",
+        str(dirs["c"]),
+        "--seed",
+        "3",
+        "--heartbeat",
+        str(HEARTBEAT_S),
+    ]
+    with contextlib.redirect_stdout(io.StringIO()) as c_out:
+        c_rc = main(c_args)
     study = optuna.load_study(study_name=STUDY, storage=storage)
-    return {"killed": killed, "procs": {"a": a, "b": b, "c": c},
-            "out": {"a": a_out, "b": b_out, "c": c_out}, "dirs": dirs, "study": study,
-            "wall_s": time.monotonic() - t0}  # fmt: skip
+    return {"killed": killed, "rc": {"a": a.returncode, "b": b.returncode, "c": c_rc},
+            "out": {"a": a_out, "b": b_out, "c": (c_out.getvalue(), "")}, "dirs": dirs,
+            "study": study, "wall_s": time.monotonic() - t0}  # fmt: skip
 
 
 def test_a_worker_killed_mid_trial_leaves_the_study_to_the_others(sweep):
     assert sweep["killed"] is not None, sweep["out"]["a"][1][-2000:]
-    assert sweep["procs"]["a"].returncode == -signal.SIGKILL
+    assert sweep["rc"]["a"] == -signal.SIGKILL
     for name in "bc":
-        assert sweep["procs"][name].returncode == 0, sweep["out"][name][1][-3000:]
+        assert sweep["rc"][name] == 0, sweep["out"][name][1][-3000:]
     ran = [json.loads(sweep["out"][n][0].splitlines()[-1])["worker_trials"] for n in "bc"]
     assert ran == [TARGET, 1]  # B finished the study alone, C added the one more it was asked
 
