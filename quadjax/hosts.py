@@ -143,9 +143,9 @@ def lost(err: Exception, launch: Launch, run_dir: str) -> typing.NoReturn:
     time.sleep(launch.heartbeat_timeout_s + LOST_MARGIN_S)
     label = f"process {jax.process_index()} of {jax.process_count()}"
     reason = (str(err).strip().splitlines() or [type(err).__name__])[0]
-    print(f"error: {label} stops: a collective with the other processes failed ({reason}); the "
-          f"last checkpoint is in {os.path.join(run_dir, 'checkpoints')}; start every process "
-          "again with --resume", file=sys.stderr, flush=True)  # fmt: skip
+    print(f"error: {label} stops: a collective with the other processes failed ({reason}); "
+          f"checkpoints: {os.path.join(run_dir, 'checkpoints')}; start every process again with "
+          "--resume", file=sys.stderr, flush=True)  # fmt: skip
     sys.stdout.flush()
     os._exit(1)
 
@@ -188,9 +188,10 @@ def lost_reason(text: str) -> str:
 
 def fatal_line(label: str, run_dir: str, text: str) -> str:
     """The one line that replaces JAX's fatal error ``text`` (with the records before it)."""
-    return (f"error: {label} stops: {lost_reason(text)}; the last "
-            f"checkpoint is in {os.path.join(run_dir, 'checkpoints')}; start every process "
-            "again with --resume")  # fmt: skip
+    return (
+        f"error: {label} stops: {lost_reason(text)}; checkpoints: "
+        f"{os.path.join(run_dir, 'checkpoints')}; start every process again with --resume"
+    )
 
 
 def _pieces(buffer: bytes) -> tuple[list[bytes], bytes]:

@@ -76,8 +76,8 @@ def test_jax_fatal_error_becomes_one_line(sample, reason):
     lines = [line + b"\n" for line in sample.split(b"\n")[:-1]]
     out = run_guard([BEFORE, *lines, b"    @ more stack\n"])
     assert out == BEFORE.decode() + "\n" + (  # the progress bar's line is ended first
-        f"error: process 1 of 2 stops: {reason}; the last checkpoint is in /runs/dp/checkpoints;"
-        " start every process again with --resume\n"
+        f"error: process 1 of 2 stops: {reason}; checkpoints: /runs/dp/checkpoints; start every"
+        " process again with --resume\n"
     )
 
 
