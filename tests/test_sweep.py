@@ -22,7 +22,7 @@ from flax import struct
 from optuna.trial import TrialState
 
 from quadjax import train
-from quadjax.config import Invocation, resolve
+from quadjax.config import Invocation, resolve, to_dict
 from quadjax.ppo import normalize as obs_norm
 from quadjax.ppo.config import PPOConfig
 from quadjax.ppo.networks import make_networks
@@ -30,6 +30,7 @@ from quadjax.ppo.toy_env import PointMass
 from quadjax.ppo.train import make_train
 from quadjax.sweep import space, trials
 from quadjax.sweep.cli import base_config, build_parser, main
+from quadjax.sweep.study import StudyError, Sweep, open_storage, open_study
 
 ROOT = Path(__file__).resolve().parents[1]
 PPO = {"num_envs": 16, "unroll_length": 16, "total_steps": 20 * 256, "num_epochs": 2,
@@ -293,6 +294,25 @@ def test_bad_input_is_one_line_and_exit_2(toy_args, tmp_path, capsys, extra, mes
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and message in err and len(err.splitlines()) == 1
     assert not list(tmp_path.glob("*.json"))
+
+
+def test_a_study_made_with_the_old_launch_fields_is_joined(toy_args, tmp_path):
+    # Base configs stored before --coordinator etc. left LoopConfig carry loop.coordinator_address,
+    # loop.num_processes and loop.process_id; the study is still the same sweep.
+    config, total = base_config(build_parser().parse_args(toy_args))
+    sweep = Sweep(config, space.SearchSpace().distributions(config.ppo.batch_size),
+                  _objective(toy_args), 3)  # fmt: skip
+    storage = open_storage(f"sqlite:///{tmp_path}/study.db", heartbeat=False)
+    old = optuna.create_study(storage=storage, study_name="old", direction="maximize")
+    stored = to_dict(config)
+    stored["loop"].update(coordinator_address="", num_processes=0, process_id=-1)
+    old.set_user_attr("base_config", stored)
+    sampler, pruner = optuna.samplers.RandomSampler(), optuna.pruners.NopPruner()
+    assert open_study(storage, "old", sweep, sampler, pruner, total).study_name == "old"
+    stored["ppo"]["num_epochs"] = 7
+    old.set_user_attr("base_config", stored)
+    with pytest.raises(StudyError, match="different base_config: ppo.num_epochs"):
+        open_study(storage, "old", sweep, sampler, pruner, total)
 
 
 def test_joining_a_study_of_another_sweep_is_refused(three, toy_args, capsys):

@@ -25,7 +25,7 @@ import optuna
 import sqlalchemy.exc
 from optuna.trial import TrialState
 
-from quadjax.config import RunConfig, first_line, merge, nest, to_dict
+from quadjax.config import ConfigError, RunConfig, first_line, from_dict, merge, nest, to_dict
 from quadjax.sweep.space import STRUCTURAL, ObjectiveConfig, suggest
 from quadjax.sweep.trials import TrialResult, run_group, structure_of
 
@@ -177,7 +177,13 @@ def open_study(
         "distributions": {k: optuna.distributions.distribution_to_json(d)
                           for k, d in sweep.distributions.items()},
     }  # fmt: skip
-    stored = study.user_attrs
+    stored = dict(study.user_attrs)
+    if "base_config" in stored:  # as this code reads it: fields removed since are dropped
+        try:
+            stored["base_config"] = to_dict(from_dict(stored["base_config"]))
+        except ConfigError as err:
+            raise StudyError(f"study {name!r} has a base config this code cannot read: {err}; "
+                             "use another --study-name") from None  # fmt: skip
     for key, value in identity.items():
         if key not in stored:
             study.set_user_attr(key, value)
