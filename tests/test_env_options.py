@@ -1,6 +1,6 @@
 """The MJX env's options beyond the paper: observation extras, action latency, training pushes,
-shaping rewards and the margins (motor strength, payload, torque headroom), on one compiled step
-of an env that has them all on."""
+shaping rewards, the margins (motor strength, payload, torque headroom) and velocity commands
+(resampled every other step here), on one compiled step of an env that has them all on."""
 
 import jax
 import jax.numpy as jnp
@@ -9,7 +9,8 @@ import pytest
 
 from quadjax.env import EnvConfig, SpotEnv
 from quadjax.env import obs as obs_lib
-from quadjax.env.config import RandomizeConfig, RewardConfig
+from quadjax.env.brax_env import BraxSpotEnv
+from quadjax.env.config import CommandConfig, RandomizeConfig, RewardConfig
 
 EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
 
@@ -20,8 +21,10 @@ def env():
                           torque_headroom_weight=0.5)  # fmt: skip
     margins = RandomizeConfig(motor_strength_range=(0.5, 0.6), payload_mass_range=(10.0, 12.0),
                               payload_com_offset=0.02)  # fmt: skip
+    commands = CommandConfig(enabled=True, resample_s=0.04, zero_share=0.0)
     config = EnvConfig(obs_extras=EXTRAS, action_latency_max=1, push_velocity=0.5,
-                       push_interval_s=0.02, reward=reward, randomize=margins)  # fmt: skip
+                       push_interval_s=0.02, reward=reward, randomize=margins,
+                       command=commands)  # fmt: skip
     return SpotEnv(config)
 
 
@@ -36,7 +39,7 @@ def start(env):
 
 
 def test_observation_has_the_extras_in_order(env, start):
-    assert env.observation_size == 48 + 3 + 12 + 4 == obs_lib.observation_size(EXTRAS)
+    assert env.observation_size == 48 + 3 + 12 + 4 + 3 == obs_lib.observation_size(EXTRAS) + 3
     assert start.obs.shape == (env.observation_size,)
     gravity, last, feet = start.obs[48:51], start.obs[51:63], start.obs[63:67]
     np.testing.assert_allclose(gravity, [0.0, 0.0, -1.0], atol=0.05)  # standing level
@@ -86,7 +89,9 @@ def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
     paper = m["reward/cog"] + m["reward/velocity"] + m["reward/torque"]
     shaping = m["reward/heading"] + m["reward/action_rate"] + m["reward/termination"]
     shaping += m["reward/torque_headroom"]
-    assert float(s1.reward) == pytest.approx(paper + shaping, rel=1e-5, abs=1e-6)
+    tracking = m["reward/tracking_lin_vel"] + m["reward/tracking_ang_vel"]
+    assert 0 < tracking <= 1.5
+    assert float(s1.reward) == pytest.approx(paper + shaping + tracking, rel=1e-5, abs=1e-6)
 
 
 def test_weaker_motors_and_a_payload_reach_the_physics(env, step, start):
@@ -114,3 +119,36 @@ def test_a_new_episode_forgets_the_actions(env, step, start):
     assert float(s1.truncated) == 1.0
     np.testing.assert_array_equal(s1.action_history, 0.0)
     np.testing.assert_array_equal(s1.obs[51:63], 0.0)
+
+
+def test_commands_are_observed_resampled_and_redrawn_at_reset(env, step, start):
+    np.testing.assert_array_equal(start.obs[-3:], start.command)
+    assert float(jnp.abs(start.command).sum()) > 0  # zero_share 0
+    s1 = step(start, jnp.zeros(12))  # step 1: the same command
+    np.testing.assert_array_equal(s1.command, start.command)
+    s2 = step(s1, jnp.zeros(12))  # step 2 = resample_s: a new one, observed at once
+    assert not np.array_equal(s2.command, start.command)
+    np.testing.assert_array_equal(s2.obs[-3:], s2.command)
+    np.testing.assert_array_equal(s2.next_obs[-3:], s2.command)
+    ended = s1.replace(step=jnp.asarray(env.config.episode_length - 1, jnp.int32))
+    again = step(ended, jnp.zeros(12))  # a new episode draws its own
+    assert float(again.truncated) == 1.0 and not np.array_equal(again.command, s1.command)
+    np.testing.assert_array_equal(again.obs[-3:], again.command)
+    for name in ("tracking_lin_vel_error", "tracking_ang_vel_error"):
+        assert name in s1.metrics and float(s1.metrics[name]) >= 0
+
+
+def test_set_command_reaches_the_observation_in_both_adapters(env, start):
+    wanted = jnp.asarray([1.0, -0.3, 0.5])
+    driven = env.set_command(start, wanted)
+    np.testing.assert_array_equal(driven.command, wanted)
+    np.testing.assert_array_equal(driven.obs[-3:], wanted)
+    np.testing.assert_array_equal(driven.obs[:-3], start.obs[:-3])
+    brax_env = BraxSpotEnv(env=env)
+    state = brax_env.set_command(brax_env._wrap(start, {}), wanted)
+    np.testing.assert_array_equal(state.obs[-3:], wanted)
+    np.testing.assert_array_equal(state.pipeline_state.command, wanted)
+    paper = SpotEnv.__new__(SpotEnv)  # only its config matters here: no model is loaded
+    paper.config = EnvConfig()
+    with pytest.raises(ValueError, match="command.enabled"):
+        paper.set_command(start, wanted)

@@ -16,6 +16,10 @@ Robustness options, each on its own: ``push`` (horizontal shoves of the base), `
 (actuator gains and force limits × S) and ``obs_noise`` (Gaussian noise on the observation); see
 ``quadjax.deploy.perturb``. ``render()`` returns an RGB frame from the ``track`` camera (headless
 machines: ``MUJOCO_GL=egl``).
+
+With ``config.command.enabled`` (the joystick task) the observation ends with the command [3],
+which the caller sets with ``set_command`` (it stays until set again; zero at construction: no
+resampling here), and the reward adds the tracking terms (``quadjax.env.command``).
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import numpy as np
 
 from quadjax.deploy import action_delay
 from quadjax.deploy.perturb import ObsNoise, PushConfig, obs_noise_std, scale_motors
+from quadjax.env import command as command_lib
 from quadjax.env import obs as obs_lib
 from quadjax.env import randomize as randomize_lib
 from quadjax.env import reward
@@ -83,7 +88,9 @@ class SpotGymEnv(gymnasium.Env):
     of each foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the
     step's last substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the
     action that drove this step, after the latency queue) and ``time_s``. Feet are in
-    ``LEG_NAMES`` order.
+    ``LEG_NAMES`` order. With commands on, also ``command`` ([3] the command this step answered),
+    ``velocity_heading`` ([2] base v_x, v_y in the heading frame, m/s), ``yaw_rate`` (rad/s) and
+    the tracking metrics (``reward/tracking_*``, ``tracking_*_error``).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
@@ -145,6 +152,20 @@ class SpotGymEnv(gymnasium.Env):
         self._queue = action_delay.initial_queue(latency_steps, self.home_action)
         self._push_angles = np.zeros(0)
         self._foot_radius = self.model.geom_size[self.index.foot_geom_ids, 0].copy()
+        self.command = np.zeros(command_lib.COMMAND_SIZE, np.float32)
+        self._obs = np.zeros(self.observation_space.shape, np.float32)
+
+    def set_command(self, command) -> np.ndarray:
+        """Command (v_x m/s, v_y m/s, ω_z rad/s) from now on: returns the last observation with
+        it (act on that one); the next step's reward tracks it."""
+        if not self.config.command.enabled:
+            raise ValueError("set_command needs a config with command.enabled (a joystick run)")
+        command = np.asarray(command, np.float32).reshape(-1)
+        if command.shape != (command_lib.COMMAND_SIZE,) or not np.all(np.isfinite(command)):
+            raise ValueError(f"a command is 3 finite numbers (v_x, v_y, w_z), got {command}")
+        self.command = command
+        self._obs[-command_lib.COMMAND_SIZE :] = command
+        return self._obs.copy()
 
     @property
     def motor_strength(self) -> float:
@@ -170,13 +191,14 @@ class SpotGymEnv(gymnasium.Env):
     # ---------------------------------------------------------------- pure pieces (jitted)
 
     def _evaluate_fn(
-        self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com, last_action
+        self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com, last_action, command
     ):
-        """Observation (with the config's extras), reward, metrics and fall flag of the current
-        ``MjData`` arrays; ``last_action`` [12] is the policy's previous action."""
+        """Observation (with the config's extras and the command), reward, metrics and fall flag
+        of the current ``MjData`` arrays; ``last_action`` [12] is the policy's previous action,
+        ``command`` [3] the command (read with commands on)."""
         idx = self.index
         obs = obs_lib.observation_from_arrays(qpos, qvel, actuator_force, sensordata, idx)
-        obs = self.sim._with_extras(obs, sensordata, last_action)
+        obs = self.sim.with_command(self.sim._with_extras(obs, sensordata, last_action), command)
         rew, metrics = reward.compute_reward(
             com_height=com_height,
             nominal_com_height=nominal_com,
@@ -185,6 +207,17 @@ class SpotGymEnv(gymnasium.Env):
             torque_limits=jnp.asarray(idx.torque_limits, jnp.float32),
             config=self.config.reward,
         )
+        if self.config.command.enabled:
+            root, dof = idx.root_qpos_adr, idx.root_dof_adr
+            velocity_xy, yaw_rate = command_lib.heading_velocity(
+                qpos[root + 3 : root + 7], qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
+            )
+            tracking, more = command_lib.tracking_reward(
+                command, velocity_xy, yaw_rate, self.config.command
+            )
+            rew = rew + tracking
+            metrics = {**metrics, **more, "yaw_rate": yaw_rate}
+            metrics.update(velocity_heading_x=velocity_xy[0], velocity_heading_y=velocity_xy[1])
         return obs, rew, metrics, self.sim.is_fallen(qpos)
 
     def _read(self) -> tuple[np.ndarray, float, dict[str, float], bool]:
@@ -192,6 +225,7 @@ class SpotGymEnv(gymnasium.Env):
         obs, rew, metrics, fallen = self._evaluate(
             d.qpos, d.qvel, d.actuator_force, d.sensordata,
             d.subtree_com[idx.base_body_id, 2], self.params.com_height, self._last_action,
+            self.command,
         )  # fmt: skip
         obs = np.array(obs, np.float32)  # a writable copy
         rand = self.config.randomize
@@ -201,6 +235,7 @@ class SpotGymEnv(gymnasium.Env):
         if self._obs_noise_std is not None:
             noise = self.np_random.standard_normal(obs.shape).astype(np.float32)
             obs += self._obs_noise_std * noise
+        self._obs = obs.copy()
         return obs, float(rew), {k: float(v) for k, v in metrics.items()}, bool(fallen)
 
     def _apply_params(self, params: randomize_lib.DomainParams) -> None:
@@ -291,6 +326,7 @@ class SpotGymEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control step of ``ctrl_dt`` (``n_substeps`` physics steps)."""
         d, idx = self.data, self.index
+        command = self.command  # the command this action answered (as the MJX env's reward)
         action = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
         applied, self._queue = action_delay.delay(self._queue, action)
         d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(applied))
@@ -314,6 +350,11 @@ class SpotGymEnv(gymnasium.Env):
         terminated = fallen or diverged
         truncated = self._step_count >= self.episode_steps and not terminated
         info = {**metrics, **self._info(), "action_applied": applied, "diverged": diverged}
+        if self.config.command.enabled:
+            info["command"] = command.copy()
+            info["velocity_heading"] = np.array(
+                [info.pop("velocity_heading_x"), info.pop("velocity_heading_y")]
+            )
         return obs, rew, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:

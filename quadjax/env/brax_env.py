@@ -86,6 +86,12 @@ class BraxSpotEnv(brax_base.Env):
         inner = state.pipeline_state.replace(key=state.info["key"])
         return self._wrap(self.env.transition(inner, action), state.info)
 
+    def set_command(self, state: brax_base.State, command: jax.Array) -> brax_base.State:
+        """``state`` acting on the velocity command [3] (v_x, v_y m/s, ω_z rad/s) from now on
+        (``SpotEnv.set_command``; needs ``command.enabled``)."""
+        inner = self.env.set_command(state.pipeline_state, command)
+        return state.replace(pipeline_state=inner, obs=inner.obs)
+
     @property
     def observation_size(self) -> int:
         return self.env.observation_size

@@ -173,6 +173,53 @@ PAYLOAD_BOX_M: tuple[float, float, float] = (0.5, 0.3, 0.15)
 
 
 @dataclasses.dataclass(frozen=True)
+class CommandConfig:
+    """Velocity commands (the joystick task, docs/joystick.md): a command (v_x, v_y, ω_z) in the
+    base's heading frame, drawn at every reset and every ``resample_s``, in the observation and
+    tracked by two reward terms. Off by default (the paper's task)."""
+
+    enabled: bool = False
+    """On: the env draws commands, appends them to the observation [3] and pays for tracking."""
+    vx_range: tuple[float, float] = (-0.6, 1.5)
+    """Forward velocity command ~ U[low, high], m/s, heading frame."""
+    vy_range: tuple[float, float] = (-0.5, 0.5)
+    """Lateral velocity command ~ U[low, high], m/s, heading frame (+ = left)."""
+    wz_range: tuple[float, float] = (-1.0, 1.0)
+    """Yaw-rate command ~ U[low, high], rad/s (+ = turn left)."""
+    zero_share: float = 0.15
+    """Share of the draws that are the zero command (stand still)."""
+    resample_s: float = 5.0
+    """A new command every this many seconds of an episode (0: one command per episode)."""
+    linear_weight: float = 1.0
+    """Weight of the linear tracking term exp(−‖v_cmd,xy − v_xy‖² / σ_lin)."""
+    angular_weight: float = 0.5
+    """Weight of the yaw-rate tracking term exp(−(ω_cmd − ω_z)² / σ_ang)."""
+    linear_sigma: float = 0.25
+    """σ_lin of the linear tracking term, (m/s)²."""
+    angular_sigma: float = 0.25
+    """σ_ang of the yaw-rate tracking term, (rad/s)²."""
+
+    def __post_init__(self) -> None:
+        for name in ("vx_range", "vy_range", "wz_range"):
+            low, high = getattr(self, name)
+            if not low <= high:
+                raise ValueError(f"command {name} must satisfy low <= high, got {low, high}")
+        if not 0 <= self.zero_share <= 1:
+            raise ValueError(f"command zero_share must lie in [0, 1], got {self.zero_share}")
+        if self.resample_s < 0:
+            raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
+        if self.linear_weight < 0 or self.angular_weight < 0:
+            raise ValueError("command linear_weight and angular_weight must be >= 0")
+        if self.linear_sigma <= 0 or self.angular_sigma <= 0:
+            raise ValueError("command linear_sigma and angular_sigma must be > 0")
+
+    @property
+    def weights(self) -> dict[str, float]:
+        """Signed weights of the tracking terms (logged as ``reward/<term>``)."""
+        return {"tracking_lin_vel": self.linear_weight, "tracking_ang_vel": self.angular_weight}
+
+
+@dataclasses.dataclass(frozen=True)
 class EnvConfig:
     """Everything the Spot environment needs besides the model file."""
 
@@ -212,8 +259,11 @@ class EnvConfig:
     """Time between training pushes, s."""
     reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
     randomize: RandomizeConfig = dataclasses.field(default_factory=RandomizeConfig)
+    command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
 
     def __post_init__(self) -> None:
+        if self.command.enabled and self.reset_mode != "fresh":
+            raise ValueError("velocity commands need reset_mode='fresh'")
         if self.action_mode not in ("residual", "paper"):
             raise ValueError(f"action_mode must be 'residual' or 'paper', got {self.action_mode!r}")
         if self.reset_mode not in ("fresh", "cached"):
@@ -243,6 +293,13 @@ class EnvConfig:
     def ordered_obs_extras(self) -> tuple[str, ...]:
         """``obs_extras`` in observation order."""
         return tuple(e for e in OBS_EXTRAS if e in self.obs_extras)
+
+    @property
+    def command_resample_steps(self) -> int:
+        """Control steps between command draws within an episode (0: never)."""
+        if not self.command.resample_s:
+            return 0
+        return max(1, round(self.command.resample_s / self.ctrl_dt))
 
     @property
     def push_interval_steps(self) -> int:

@@ -21,6 +21,7 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
+from quadjax.env import command as command_lib
 from quadjax.env import obs as obs_lib
 from quadjax.env import randomize, reward
 from quadjax.env.config import EnvConfig
@@ -69,6 +70,9 @@ class EnvState:
     """[] int32 this episode's action latency, control steps."""
     start: Start | None = None
     """``reset_mode="cached"``: the start the next episode of this environment begins from."""
+    command: jax.Array | None = None
+    """[3] velocity command (v_x, v_y, ω_z) the next action answers, with commands on
+    (``quadjax.env.command``); None otherwise."""
 
 
 class Start(NamedTuple):
@@ -87,9 +91,19 @@ class SpotEnv:
 
     def __init__(self, config: EnvConfig | None = None, model_path: Path | str | None = None):
         self.config = config or EnvConfig()
-        self.observation_size = obs_lib.observation_size(self.config.ordered_obs_extras)
-        self.metric_names = METRIC_NAMES + tuple(
-            f"reward/{term}" for term in self.config.reward.shaping_weights
+        commands = self.config.command.enabled
+        self.observation_size = obs_lib.observation_size(self.config.ordered_obs_extras) + (
+            command_lib.COMMAND_SIZE if commands else 0
+        )
+        command_metrics = (
+            (*(f"reward/{term}" for term in command_lib.TERMS), *command_lib.ERROR_METRICS)
+            if commands
+            else ()
+        )
+        self.metric_names = (
+            METRIC_NAMES
+            + tuple(f"reward/{term}" for term in self.config.reward.shaping_weights)
+            + command_metrics
         )
         self._history_len = max(1, self.config.action_latency_max)
         mj_model = spot_model.load_model(model_path or spot_model.SCENE_XML)
@@ -148,6 +162,25 @@ class SpotEnv:
         base = obs_lib.observation_from_data(data, self.index)
         return self._noisy(self._with_extras(base, data.sensordata, last_action), key)
 
+    def with_command(self, obs: jax.Array, command: jax.Array | None) -> jax.Array:
+        """``obs`` with the [3] command appended when commands are on (unchanged otherwise)."""
+        if not self.config.command.enabled:
+            return obs
+        return jnp.concatenate([obs, jnp.asarray(command, obs.dtype)])
+
+    def set_command(self, state: EnvState, command: jax.Array) -> EnvState:
+        """``state`` acting on ``command`` [3] from now on (its observations' last 3 entries too);
+        the config's resampling still applies (``command.resample_s`` 0: never)."""
+        if not self.config.command.enabled:
+            raise ValueError("set_command needs an env with command.enabled")
+        command = jnp.asarray(command, jnp.float32)
+        tail = slice(self.observation_size - command_lib.COMMAND_SIZE, None)
+        return state.replace(
+            command=command,
+            obs=state.obs.at[..., tail].set(command),
+            next_obs=state.next_obs.at[..., tail].set(command),
+        )
+
     def _with_extras(
         self, base: jax.Array, sensordata: jax.Array, last_action: jax.Array
     ) -> jax.Array:
@@ -199,6 +232,11 @@ class SpotEnv:
         if self.config.action_latency_max:
             key_next, key_latency = jax.random.split(key_next)
             latency = self._draw_latency(key_latency)
+        command = None
+        if self.config.command.enabled:
+            key_next, key_command = jax.random.split(key_next)
+            command = command_lib.sample(key_command, self.config.command)
+            obs = self.with_command(obs, command)
         state = EnvState(
             data=data,
             obs=obs,
@@ -212,6 +250,7 @@ class SpotEnv:
             key=key_next,
             action_history=jnp.zeros((self._history_len, self.action_size), jnp.float32),
             latency=latency,
+            command=command,
         )
         return self.refresh_start(state) if self.config.reset_mode == "cached" else state
 
@@ -256,6 +295,9 @@ class SpotEnv:
         # paper's random stream is unchanged.
         if cfg.action_latency_max or cfg.push_velocity:
             key_next, key_latency, key_push = jax.random.split(key_next, 3)
+        commands = cfg.command.enabled
+        if commands:
+            key_next, key_resample, key_command = jax.random.split(key_next, 3)
         action = jnp.clip(action, -1.0, 1.0)
         applied = action
         if cfg.action_latency_max:  # row L of (this action, previous ones): L steps late
@@ -337,10 +379,24 @@ class SpotEnv:
             )
             rew = rew + shaping
             metrics = {**metrics, **shaping_metrics}
+        command = state.command
+        if commands:  # the reward tracks the command the action answered
+            root, dof = idx.root_qpos_adr, idx.root_dof_adr
+            base_quat, qvel = snap.qpos[root + 3 : root + 7], snap.qvel
+            velocity_xy, yaw_rate = command_lib.heading_velocity(
+                base_quat, qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
+            )
+            tracking, tracking_metrics = command_lib.tracking_reward(
+                state.command, velocity_xy, yaw_rate, cfg.command
+            )
+            rew = rew + tracking
+            metrics = {**metrics, **tracking_metrics}
+            every = cfg.command_resample_steps
+            command = command_lib.resample(command, step_count, key_resample, cfg.command, every)
         next_obs = obs_lib.observation_from_arrays(
             snap.qpos, snap.qvel, snap.actuator_force, snap.sensordata, idx
         )
-        next_obs = self._with_extras(next_obs, snap.sensordata, action)
+        next_obs = self.with_command(self._with_extras(next_obs, snap.sensordata, action), command)
         # A diverged simulation ends the episode like a fall, without poisoning the batch.
         rew = jnp.where(snap.finite, rew, 0.0)
         metrics = {name: jnp.where(snap.finite, value, 0.0) for name, value in metrics.items()}
@@ -349,6 +405,10 @@ class SpotEnv:
         if auto_reset:
             done = snap.terminated | snap.truncated
             first = state.start.obs if cached else self.observe(data, key_reset_obs)
+            if commands:
+                fresh_command = command_lib.sample(key_command, cfg.command)
+                first = self.with_command(first, fresh_command)
+                command = jnp.where(done, fresh_command, command)
             obs = jnp.where(done, first, next_obs)
             step_count = jnp.where(done, 0, step_count)
             history = jnp.where(done, 0.0, history)
@@ -368,6 +428,7 @@ class SpotEnv:
             action_history=history,
             latency=latency,
             start=state.start,
+            command=command,
         )
 
     def _push(self, qvel: jax.Array, step: jax.Array, key: jax.Array) -> jax.Array:

@@ -1,0 +1,100 @@
+"""Velocity commands (the joystick task): drawing them, the base velocity they are tracked against,
+and the two tracking reward terms. Pure functions of plain arrays, so the MJX env and the
+plain-MuJoCo evaluation share them (docs/joystick.md).
+
+A command is ``[3]`` = (v_x m/s, v_y m/s, ω_z rad/s): v_x forward and v_y left in the base's
+heading frame (world frame turned by the base's yaw, so level), ω_z the yaw rate about world z.
+
+    tracking_lin_vel = exp(−‖v_cmd,xy − v_xy‖² / σ_lin)
+    tracking_ang_vel = exp(−(ω_cmd − ω_z)² / σ_ang)
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from quadjax.env.config import CommandConfig
+
+Array = jax.Array | np.ndarray
+
+TERMS: tuple[str, ...] = ("tracking_lin_vel", "tracking_ang_vel")
+"""Tracking term names (logged as ``reward/<term>``, weighted)."""
+ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")
+"""Per-step tracking errors, logged unweighted: ‖v_cmd,xy − v_xy‖ m/s and |ω_cmd − ω_z| rad/s."""
+COMMAND_SIZE = 3
+
+
+def sample(key: jax.Array, config: CommandConfig) -> jax.Array:
+    """[3] a command ~ U(ranges), or zero with probability ``zero_share``."""
+    key_zero, key_value = jax.random.split(key)
+    low = jnp.asarray([config.vx_range[0], config.vy_range[0], config.wz_range[0]], jnp.float32)
+    high = jnp.asarray([config.vx_range[1], config.vy_range[1], config.wz_range[1]], jnp.float32)
+    value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
+    stand = jax.random.uniform(key_zero, ()) < config.zero_share
+    return jnp.where(stand, 0.0, value)
+
+
+def resample(
+    command: jax.Array, step: jax.Array, key: jax.Array, config: CommandConfig, every: int
+) -> jax.Array:
+    """[3] a fresh draw when ``step`` (control steps since reset, after this step) is a positive
+    multiple of ``every``; ``command`` otherwise (and always when ``every`` is 0)."""
+    if not every:
+        return command
+    due = (step > 0) & (step % every == 0)
+    return jnp.where(due, sample(key, config), command)
+
+
+def heading_velocity(
+    base_quat: Array, linear_velocity: Array, angular_velocity: Array
+) -> tuple[jax.Array, jax.Array]:
+    """``(v_xy [..., 2] m/s in the heading frame, ω_z [...] rad/s about world z)``.
+
+    ``base_quat`` [..., 4] (w, x, y, z); ``linear_velocity`` [..., 3] world frame (MuJoCo's
+    free-joint ``qvel[0:3]``); ``angular_velocity`` [..., 3] body frame (``qvel[3:6]``).
+    """
+    q = jnp.asarray(base_quat)
+    q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    psi = jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    v = jnp.asarray(linear_velocity)
+    c, s = jnp.cos(psi), jnp.sin(psi)
+    v_xy = jnp.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], axis=-1)
+    om = jnp.asarray(angular_velocity)
+    # World z of R(q) ω: the third row of R(q) dotted with the body-frame rate.
+    wz = (2 * (x * z - w * y) * om[..., 0] + 2 * (y * z + w * x) * om[..., 1]
+          + (1 - 2 * (x * x + y * y)) * om[..., 2])  # fmt: skip
+    return v_xy, wz
+
+
+def tracking_terms(
+    command: Array, velocity_xy: Array, yaw_rate: Array, config: CommandConfig
+) -> dict[str, jax.Array]:
+    """The unweighted tracking terms in (0, 1] and their errors (``TERMS`` + ``ERROR_METRICS``).
+
+    ``command`` [..., 3]; ``velocity_xy`` [..., 2] heading frame, m/s; ``yaw_rate`` [...] rad/s.
+    """
+    command = jnp.asarray(command)
+    lin_err2 = jnp.sum(jnp.square(command[..., :2] - jnp.asarray(velocity_xy)), axis=-1)
+    ang_err = command[..., 2] - jnp.asarray(yaw_rate)
+    return {
+        "tracking_lin_vel": jnp.exp(-lin_err2 / config.linear_sigma),
+        "tracking_ang_vel": jnp.exp(-jnp.square(ang_err) / config.angular_sigma),
+        "tracking_lin_vel_error": jnp.sqrt(lin_err2),
+        "tracking_ang_vel_error": jnp.abs(ang_err),
+    }
+
+
+def tracking_reward(
+    command: Array, velocity_xy: Array, yaw_rate: Array, config: CommandConfig
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Σ weight · term over ``TERMS`` and the metrics: ``reward/<term>`` (weighted) and the
+    unweighted ``ERROR_METRICS``. Arguments as ``tracking_terms``."""
+    terms = tracking_terms(command, velocity_xy, yaw_rate, config)
+    contributions = {name: w * terms[name] for name, w in config.weights.items()}
+    total = sum(contributions[name] for name in TERMS)
+    metrics = {f"reward/{name}": value for name, value in contributions.items()}
+    metrics.update({name: terms[name] for name in ERROR_METRICS})
+    return total, metrics

@@ -1,0 +1,77 @@
+"""Velocity commands (quadjax/env/command.py): sampling, resampling, the heading-frame velocity and
+the tracking terms on hand-made states. Pure functions: no env is compiled here (the env path is in
+tests/test_env_options.py, on its one compiled step)."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from quadjax.env import command
+from quadjax.env.config import CommandConfig, EnvConfig
+
+CONFIG = CommandConfig(enabled=True, zero_share=0.25)
+
+
+def _yaw_quat(psi: float) -> np.ndarray:
+    return np.array([math.cos(psi / 2), 0.0, 0.0, math.sin(psi / 2)])
+
+
+def test_samples_stay_in_the_ranges_with_a_share_of_zeros():
+    keys = jax.random.split(jax.random.PRNGKey(0), 4000)
+    draws = np.asarray(jax.vmap(lambda k: command.sample(k, CONFIG))(keys))
+    zero = np.all(draws == 0.0, axis=1)
+    assert abs(zero.mean() - 0.25) < 0.03
+    moving = draws[~zero]
+    for axis, (low, high) in enumerate((CONFIG.vx_range, CONFIG.vy_range, CONFIG.wz_range)):
+        assert moving[:, axis].min() >= low and moving[:, axis].max() <= high
+        assert moving[:, axis].min() < low + 0.05 and moving[:, axis].max() > high - 0.05
+    assert np.asarray(command.sample(keys[0], CommandConfig(zero_share=1.0))).tolist() == [0, 0, 0]
+
+
+def test_resampling_happens_only_on_the_interval():
+    old, key = jnp.asarray([0.3, 0.1, -0.2]), jax.random.PRNGKey(1)
+    fresh = command.sample(key, CONFIG)
+    for step, expected in ((0, old), (1, old), (249, old), (250, fresh), (500, fresh)):
+        got = command.resample(old, jnp.asarray(step), key, CONFIG, every=250)
+        np.testing.assert_array_equal(got, expected)
+    np.testing.assert_array_equal(command.resample(old, jnp.asarray(250), key, CONFIG, 0), old)
+    assert EnvConfig(command=CONFIG).command_resample_steps == 250  # 5 s at 50 Hz
+    assert EnvConfig(command=CommandConfig(resample_s=0.0)).command_resample_steps == 0
+
+
+def test_heading_frame_velocity_turns_with_the_base():
+    # Facing +y (yaw 90°), moving along world +y at 1 m/s is forward; world −x is to its left.
+    v, wz = command.heading_velocity(_yaw_quat(math.pi / 2), [-0.5, 1.0, 0.3], [0.0, 0.0, 0.7])
+    np.testing.assert_allclose(v, [1.0, 0.5], atol=1e-6)
+    assert float(wz) == pytest.approx(0.7, abs=1e-6)
+    # Rolled 90° about x, the body y axis points up: its body-y rate is the world-z rate.
+    roll = np.array([math.cos(math.pi / 4), math.sin(math.pi / 4), 0.0, 0.0])
+    _, wz = command.heading_velocity(roll, [0.0, 0.0, 0.0], [0.0, 0.4, 0.0])
+    assert float(wz) == pytest.approx(0.4, abs=1e-6)
+
+
+def test_tracking_terms_by_hand():
+    cmd = jnp.asarray([1.0, -0.2, 0.5])
+    terms = command.tracking_terms(cmd, jnp.asarray([0.8, 0.0]), jnp.asarray(0.0), CONFIG)
+    assert float(terms["tracking_lin_vel"]) == pytest.approx(math.exp(-0.08 / 0.25), rel=1e-5)
+    assert float(terms["tracking_ang_vel"]) == pytest.approx(math.exp(-0.25 / 0.25), rel=1e-5)
+    assert float(terms["tracking_lin_vel_error"]) == pytest.approx(math.sqrt(0.08), rel=1e-5)
+    assert float(terms["tracking_ang_vel_error"]) == pytest.approx(0.5, rel=1e-5)
+    total, metrics = command.tracking_reward(cmd, cmd[:2], cmd[2], CONFIG)  # perfect tracking
+    assert float(total) == pytest.approx(1.0 + 0.5)
+    assert float(metrics["reward/tracking_ang_vel"]) == pytest.approx(0.5)
+    assert float(metrics["tracking_lin_vel_error"]) == pytest.approx(0.0, abs=1e-6)
+    batch = command.tracking_terms(jnp.zeros((5, 3)), jnp.zeros((5, 2)), jnp.zeros(5), CONFIG)
+    assert batch["tracking_lin_vel"].shape == (5,)
+
+
+def test_bad_command_configs_are_refused():
+    for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
+                {"linear_sigma": 0.0}, {"angular_weight": -1.0}):  # fmt: skip
+        with pytest.raises(ValueError, match="command"):
+            CommandConfig(**bad)
+    with pytest.raises(ValueError, match="reset_mode"):
+        EnvConfig(command=CONFIG, reset_mode="cached")
