@@ -193,6 +193,34 @@ def gpu() -> RunConfig:
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
+def joystick_env(env: EnvConfig) -> EnvConfig:
+    """Velocity commands over ``env`` (docs/joystick.md): commands on (the ``CommandConfig``
+    ranges: v_x ∈ [−0.6, 1.5], v_y ∈ [−0.5, 0.5] m/s, ω_z ∈ [−1, 1] rad/s, 15 % zero, a new one
+    every 5 s) and the walker terms that fight a command off: the forward-velocity term, the
+    heading and the lateral-velocity penalties."""
+    rew = dataclasses.replace(
+        env.reward, velocity_weight=0.0, velocity_target=0.0, heading_weight=0.0,
+        lateral_velocity_weight=0.0,
+    )  # fmt: skip
+    command = dataclasses.replace(env.command, enabled=True)
+    return dataclasses.replace(env, reward=rew, command=command)
+
+
+def joystick() -> RunConfig:
+    """The ``cpu`` preset's walker options, margins and geometry with velocity commands
+    (``joystick_env``), for 3 M steps (docs/joystick.md)."""
+    config = cpu()
+    ppo = dataclasses.replace(config.ppo, total_steps=3_000_000)
+    return dataclasses.replace(config, env=joystick_env(config.env), ppo=ppo)
+
+
+def joystick_gpu() -> RunConfig:
+    """The ``gpu`` preset (4096 envs) with velocity commands (``joystick_env``), 100 M steps."""
+    config = gpu()
+    ppo = dataclasses.replace(config.ppo, total_steps=100_000_000)
+    return dataclasses.replace(config, env=joystick_env(config.env), ppo=ppo)
+
+
 def smoke() -> RunConfig:
     """Seconds of training (plus compilation): every artifact, no learning."""
     ppo = PPOConfig(num_envs=4, unroll_length=16, total_steps=128, num_epochs=1,
@@ -200,7 +228,8 @@ def smoke() -> RunConfig:
     return RunConfig(ppo=ppo, loop=LoopConfig(checkpoint_every=1, log_every=1))
 
 
-PRESETS = {"paper": paper, "cpu": cpu, "gpu": gpu, "smoke": smoke}
+PRESETS = {"paper": paper, "cpu": cpu, "gpu": gpu, "smoke": smoke, "joystick": joystick,
+           "joystick-gpu": joystick_gpu}  # fmt: skip
 
 
 def preset(name: str) -> RunConfig:

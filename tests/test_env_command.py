@@ -9,6 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from quadjax import config as cfg
 from quadjax.env import command
 from quadjax.env.config import CommandConfig, EnvConfig
 
@@ -75,3 +76,16 @@ def test_bad_command_configs_are_refused():
             CommandConfig(**bad)
     with pytest.raises(ValueError, match="reset_mode"):
         EnvConfig(command=CONFIG, reset_mode="cached")
+
+
+def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_them():
+    for name in ("joystick", "joystick-gpu"):
+        env = cfg.preset(name).env
+        assert env.command.enabled and env.obs_extras == cfg.preset("cpu").env.obs_extras
+        assert env.command.vx_range[0] <= -0.6 and env.command.vx_range[1] >= 1.5
+        assert env.command.vy_range == (-0.5, 0.5) and env.command.wz_range == (-1.0, 1.0)
+        r = env.reward
+        assert r.velocity_weight == r.heading_weight == r.lateral_velocity_weight == 0.0
+        assert r.torque_headroom_weight == cfg.preset("cpu").env.reward.torque_headroom_weight
+    assert cfg.preset("joystick-gpu").ppo.num_envs == 4096
+    assert not cfg.preset("paper").env.command.enabled and not cfg.preset("cpu").env.command.enabled
