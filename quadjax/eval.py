@@ -7,7 +7,9 @@ network) comes from it. Actions are deterministic (the policy mean); physics are
 sensors noise-free unless ``--randomize`` (Table 2); latency, motor strength, a payload,
 observation noise and pushes are off unless asked for. Metric and option definitions:
 ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds every metric, the table the
-main ones.
+main ones. A joystick run (docs/joystick.md) is driven by ``--command VX,VY,WZ``, by
+``--command-schedule course|FILE.json`` (tracking figures per segment, and a plot beside the
+JSON) or by hand with ``--viewer --teleop``.
 
 Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint or policy file (also an
 unknown extension, a file that is not ONNX, a model whose input size is not the env's), or bad
@@ -29,6 +31,7 @@ import numpy as np
 
 from quadjax import provenance
 from quadjax.deploy import evaluate as ev
+from quadjax.deploy import joystick
 from quadjax.deploy.load import LoadError, PolicyBundle, load
 from quadjax.deploy.perturb import PushConfig, parse_obs_noise
 
@@ -107,6 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="robustness grid: friction x mass scale x push (x latency)")  # fmt: skip
     p.add_argument("--sweep-latency", type=_int_list, default=None, metavar="N,N",
                    help="sweep latency axis (default: --latency-steps)")  # fmt: skip
+    p.add_argument("--command", default=None, metavar="VX,VY,WZ",
+                   help="joystick runs: a constant command (m/s, m/s, rad/s)")  # fmt: skip
+    p.add_argument("--command-schedule", default=None, metavar="NAME|FILE",
+                   help=f"joystick runs: a built-in course ({', '.join(joystick.COURSES)}) or a "
+                        "JSON list of [seconds, vx, vy, wz]")  # fmt: skip
+    p.add_argument("--teleop", action="store_true",
+                   help="joystick runs, with --viewer: drive by keys")  # fmt: skip
     return p
 
 
@@ -203,15 +213,25 @@ def _has_display() -> bool:
     return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
-def _viewer_hook(env):
+def _viewer_hook(env, teleop=None):
     import mujoco.viewer
 
-    viewer = mujoco.viewer.launch_passive(env.model, env.data)
+    keys = None if teleop is None else teleop.key_callback
+    viewer = mujoco.viewer.launch_passive(env.model, env.data, key_callback=keys)
     state = {"t": time.perf_counter()}
 
     def hook(episode: int, k: int) -> None:
         if not viewer.is_running():
             raise KeyboardInterrupt
+        if teleop is not None:
+            from quadjax.deploy import teleop as teleop_lib
+
+            font, pos = mujoco.mjtFontScale, mujoco.mjtGridPos
+            viewer.set_texts([
+                (font.mjFONTSCALE_150, pos.mjGRID_TOPLEFT, "command",
+                 teleop_lib.label(teleop.command)),
+                (font.mjFONTSCALE_100, pos.mjGRID_BOTTOMLEFT, "keys", teleop_lib.HELP),
+            ])  # fmt: skip
         viewer.sync()
         state["t"] += env.config.ctrl_dt  # real time
         time.sleep(max(0.0, state["t"] - time.perf_counter()))
@@ -235,6 +255,19 @@ def main(argv: list[str] | None = None) -> int:
         print("error: --payload sets the physics; it does not combine with --randomize or --sweep",
               file=sys.stderr)  # fmt: skip
         return 2
+    driving = args.command is not None or args.command_schedule is not None or args.teleop
+    try:
+        schedule = _schedule(args)
+    except joystick.ScheduleError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    if driving and args.sweep:
+        print("error: --command, --command-schedule and --teleop do not combine with --sweep",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    if args.teleop and not args.viewer:
+        print("error: --teleop drives in the viewer: add --viewer", file=sys.stderr)
+        return 2
     try:
         width, height = (int(v) for v in args.video_size.lower().split("x"))
     except ValueError:
@@ -254,7 +287,21 @@ def main(argv: list[str] | None = None) -> int:
     from quadjax.deploy.gym_env import SpotGymEnv, fixed_params
 
     env_config = bundle.config.env
+    if driving and not env_config.command.enabled:
+        print(f"error: {bundle.source} was not trained with velocity commands (a joystick "
+              "preset); --command, --command-schedule and --teleop need one",
+              file=sys.stderr)  # fmt: skip
+        return 2
     seconds = args.seconds or env_config.episode_length * env_config.ctrl_dt
+    teleop = None
+    if args.teleop:
+        from quadjax.deploy.teleop import Teleop
+
+        teleop, seconds = Teleop(env_config.command), args.seconds or 3600.0
+    elif schedule is not None and args.command_schedule is not None:
+        seconds = args.seconds or joystick.duration(schedule)
+    elif schedule is not None:
+        schedule = (joystick.Segment(seconds, schedule[0].command),)
     render_mode = "rgb_array" if args.video else None
     push = None
     if args.push_force > 0:
@@ -280,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
             video = _Video(env, args.video, args.video_fps)
             hooks.append(video)
         if args.viewer:
-            viewer, hook = _viewer_hook(env)
+            viewer, hook = _viewer_hook(env, teleop)
             hooks.append(hook)
     except Exception as err:  # GL context creation fails in several ways
         print(f"error: cannot render ({type(err).__name__}: {err}); on a headless machine "
@@ -296,7 +343,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.payload:
         options = {"params": fixed_params(env.targets, payload_kg=args.payload)}
     try:
-        episodes = ev.evaluate(env, policy, args.episodes, seconds, args.seed, options, on_step)
+        if driving:
+            source = teleop.source if teleop else joystick.schedule_source(schedule)
+            schedule = schedule or (joystick.Segment(seconds, (0.0, 0.0, 0.0)),)
+            runs = joystick.drive_episodes(env, policy, source, schedule, args.episodes, seconds,
+                                           args.seed, options, on_step)  # fmt: skip
+            episodes = [r["episode"] for r in runs]
+        else:
+            episodes = ev.evaluate(env, policy, args.episodes, seconds, args.seed, options, on_step)
     except KeyboardInterrupt:
         print("viewer closed", file=sys.stderr)
         return 0
@@ -316,6 +370,12 @@ def main(argv: list[str] | None = None) -> int:
     print_table(bundle, settings, episodes, summary)
     if video is not None:
         print(f"video: {args.video} ({video.frames} frames)")
+    if driving:
+        tracking = joystick.summarize(runs)
+        print(f"\ncommand tracking (RMS after a {joystick.SETTLE_S:g} s settle per change; "
+              "stand_drift_m: zero-command segments)")  # fmt: skip
+        print("\n".join(joystick.table_lines(tracking)))
+        settings["schedule"] = [[s.seconds, *s.command] for s in schedule]
 
     result: dict[str, Any] = {
         "source": bundle.source,
@@ -325,6 +385,9 @@ def main(argv: list[str] | None = None) -> int:
         "episodes": episodes,
         "summary": summary,
     }
+    if driving:
+        result["tracking"] = {"summary": tracking, "episodes": [
+            {"segments": r["segments"], "overall": r["overall"]} for r in runs]}  # fmt: skip
     if args.sweep:
         grid = ev.SweepGrid(latency_steps=latencies)
         if args.push_direction:
@@ -350,7 +413,23 @@ def main(argv: list[str] | None = None) -> int:
         result["provenance"] = provenance.record()
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(ev.clean_json(result), indent=2) + "\n")
+        if driving:
+            png = Path(args.json).with_suffix(".png")
+            joystick.plot(runs[0]["series"], png, f"{bundle.source}, seed {args.seed}")
+            print(f"plot: {png}")
     return 0
+
+
+def _schedule(args) -> tuple[joystick.Segment, ...] | None:
+    """The segments ``--command`` or ``--command-schedule`` ask for (``ScheduleError`` if bad);
+    a ``--command`` is one segment, its length set once the episode length is known."""
+    if args.command is not None and args.command_schedule is not None:
+        raise joystick.ScheduleError("give --command or --command-schedule, not both")
+    if args.command is not None:
+        return (joystick.Segment(0.0, joystick.parse_command(args.command)),)
+    if args.command_schedule is not None:
+        return joystick.parse_schedule(args.command_schedule)
+    return None
 
 
 if __name__ == "__main__":

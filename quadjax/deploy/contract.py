@@ -48,7 +48,8 @@ def _field_tables() -> dict[str, tuple[str, str]]:
     brings JAX, which ``describe`` of an ONNX file does not need)."""
     from quadjax.env import obs as obs_lib
 
-    return {f.name: (f.units, f.source) for f in (*obs_lib.OBS_LAYOUT, *obs_lib.EXTRA_LAYOUT)}
+    return {f.name: (f.units, f.source) for f in (*obs_lib.OBS_LAYOUT, *obs_lib.EXTRA_LAYOUT,
+                                                      obs_lib.COMMAND_FIELD)}  # fmt: skip
 
 
 def contract(policy: NumpyPolicy, input_name: str = "obs", output_name: str = "action") -> dict:

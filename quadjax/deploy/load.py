@@ -22,6 +22,7 @@ from quadjax.config import ConfigError, RunConfig, first_line, from_dict, to_dic
 from quadjax.deploy.numpy_policy import NumpyPolicy, PolicyFileError, from_flax
 from quadjax.deploy.onnx_policy import OnnxPolicy, OnnxUnavailableError
 from quadjax.env import obs as obs_lib
+from quadjax.env.config import EnvConfig
 from quadjax.model import spot as spot_model
 from quadjax.ppo import normalize as obs_norm
 
@@ -53,17 +54,25 @@ class PolicyBundle:
     env_steps: int | None = None
 
 
-def obs_layout_json(extras: tuple[str, ...] = ()) -> list[list[Any]]:
-    """The observation layout with ``extras`` (``EnvConfig.ordered_obs_extras``) as ``[[name,
-    size], ...]`` (stored in exports, checked on load)."""
+def obs_layout_json(extras: tuple[str, ...] = (), command: bool = False) -> list[list[Any]]:
+    """The observation layout with ``extras`` (``EnvConfig.ordered_obs_extras``) and the velocity
+    command (``env.command.enabled``) as ``[[name, size], ...]`` (stored in exports, checked on
+    load)."""
     fields = (*obs_lib.OBS_LAYOUT, *(f for f in obs_lib.EXTRA_LAYOUT if f.name in extras))
+    fields = (*fields, obs_lib.COMMAND_FIELD) if command else fields
     return [[f.name, f.size] for f in fields]
+
+
+def env_layout_json(env: EnvConfig) -> list[list[Any]]:
+    """``obs_layout_json`` of the env ``env`` configures."""
+    return obs_layout_json(env.ordered_obs_extras, env.command.enabled)
 
 
 def _check_compatible(config: RunConfig, obs_dim: int, action_dim: int, where: str) -> None:
     if config.task != "spot":
         raise LoadError(f"{where} was trained on task {config.task!r}, not the Spot env")
-    want = (obs_lib.observation_size(config.env.ordered_obs_extras), len(spot_model.JOINT_NAMES))
+    size = sum(size for _, size in env_layout_json(config.env))
+    want = (size, len(spot_model.JOINT_NAMES))
     if (obs_dim, action_dim) != want:
         raise LoadError(f"{where} maps {obs_dim} obs -> {action_dim} actions; the Spot env of its "
                         f"config observes {want[0]} and takes {want[1]}")  # fmt: skip
@@ -90,7 +99,7 @@ def policy_from_checkpoint(path: Path | str, seed_index: int = 0) -> PolicyBundl
         "env_steps": meta.get("env_steps"),
         "seed_index": seed_index,
         "source": str(step_dir),
-        "obs_layout": obs_layout_json(config.env.ordered_obs_extras),
+        "obs_layout": env_layout_json(config.env),
         "joint_names": list(spot_model.JOINT_NAMES),
         "action_mapping": {
             "mode": config.env.action_mode,
@@ -120,7 +129,7 @@ def policy_from_npz(path: Path | str) -> PolicyBundle:
     except (ConfigError, KeyError, TypeError) as err:
         raise LoadError(f"{path}: stored config is incompatible with this code: {err}") from None
     _check_compatible(config, policy.obs_dim, policy.action_dim, str(path))
-    if meta.get("obs_layout") != obs_layout_json(config.env.ordered_obs_extras):
+    if meta.get("obs_layout") != env_layout_json(config.env):
         raise LoadError(f"{path}: observation layout differs from this code's")
     return PolicyBundle(policy, config, str(path), meta.get("iteration"), meta.get("env_steps"))
 
@@ -142,7 +151,7 @@ def policy_from_onnx(path: Path | str) -> PolicyBundle:
     except (ConfigError, KeyError, TypeError) as err:
         raise LoadError(f"{path}: stored config is incompatible with this code: {err}") from None
     _check_compatible(config, policy.obs_dim, policy.action_dim, str(path))
-    if fields != obs_layout_json(config.env.ordered_obs_extras):
+    if fields != env_layout_json(config.env):
         raise LoadError(f"{path}: observation layout differs from this code's")
     run = meta.get("run") or {}
     return PolicyBundle(policy, config, str(path), run.get("iteration"), run.get("env_steps"))

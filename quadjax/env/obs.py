@@ -108,6 +108,12 @@ EXTRA_LAYOUT: tuple[ObsField, ...] = (
 
 _EXTRA_SIZES = {field.name: field.size for field in EXTRA_LAYOUT}
 
+COMMAND_FIELD = ObsField(
+    "command", 3, "m/s, m/s, rad/s", "velocity command (v_x, v_y, ω_z), heading frame; last, "
+    "with `env.command.enabled` (docs/joystick.md)"
+)  # fmt: skip
+"""The joystick task's command, appended after everything else (``quadjax.env.command``)."""
+
 
 def observation_size(extras: tuple[str, ...] = ()) -> int:
     """Observation length with the given extras: 48 + their sizes."""
