@@ -110,7 +110,8 @@ def test_cli_exit_code_and_one_line_message(tmp_path):
     proc = run_cli(["--preset", "nope", "--run-dir", str(tmp_path / "x")])
     assert proc.returncode == 2
     err = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
-    assert err == ["error: unknown preset 'nope'; choose from paper, cpu, gpu, smoke"]
+    names = "paper, cpu, gpu, smoke, joystick, joystick-gpu"
+    assert err == [f"error: unknown preset 'nope'; choose from {names}"]
 
 
 def test_nan_guard_stops_and_keeps_last_good_checkpoint(tmp_path, capsys):
