@@ -38,6 +38,7 @@ from test_sweep import EVAL, FIXED, TOY
 
 from quadjax import checkpoint, train
 from quadjax.sweep.cli import main
+from quadjax.sweep.space import PARAMS
 from quadjax.sweep.study import open_storage
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,14 +133,15 @@ def worker(args: list[str], sweep_dir: Path, seed: int, url: str) -> subprocess.
 
 
 def running_trial_of(study_storage, pid: int) -> optuna.trial.FrozenTrial | None:
-    """The RUNNING trial of the worker with process id ``pid``, if any yet."""
+    """The RUNNING trial of the worker with process id ``pid`` once all its parameters are drawn."""
     try:
         study = optuna.load_study(study_name=STUDY, storage=study_storage)
     except KeyError:  # the study is not created yet
         return None
     me = f"{socket.gethostname()}:{pid}"
     for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        if trial.user_attrs.get("worker") == me:
+        # Every parameter drawn: the trial is training (the worker names itself before it draws).
+        if trial.user_attrs.get("worker") == me and len(trial.params) == len(PARAMS):
             return trial
     return None
 
