@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from quadjax.env import reward
 from quadjax.env.config import CommandConfig
 
 Array = jax.Array | np.ndarray
@@ -58,7 +59,7 @@ def heading_velocity(
     q = jnp.asarray(base_quat)
     q = q / jnp.linalg.norm(q, axis=-1, keepdims=True)
     w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    psi = jnp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    psi = reward.yaw(q)
     v = jnp.asarray(linear_velocity)
     c, s = jnp.cos(psi), jnp.sin(psi)
     v_xy = jnp.stack([c * v[..., 0] + s * v[..., 1], -s * v[..., 0] + c * v[..., 1]], axis=-1)
@@ -93,8 +94,7 @@ def tracking_reward(
     """Σ weight · term over ``TERMS`` and the metrics: ``reward/<term>`` (weighted) and the
     unweighted ``ERROR_METRICS``. Arguments as ``tracking_terms``."""
     terms = tracking_terms(command, velocity_xy, yaw_rate, config)
-    contributions = {name: w * terms[name] for name, w in config.weights.items()}
-    total = sum(contributions[name] for name in TERMS)
+    total, contributions = reward.combine({name: terms[name] for name in TERMS}, config.weights)
     metrics = {f"reward/{name}": value for name, value in contributions.items()}
     metrics.update({name: terms[name] for name in ERROR_METRICS})
     return total, metrics
