@@ -19,7 +19,7 @@ def _tiny_gpu_run(directory):
     """tools/gpu_run.sh --tiny with two vmapped seeds, bench, ablation and scaling left out (the
     ablation is more trainings of the same command; its plumbing is checked by hand)."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_RUN_SKIP="bench ablation scaling", GPU_SEEDS="2")  # fmt: skip
+               GPU_RUN_SKIP="bench ablation joystick scaling", GPU_SEEDS="2")  # fmt: skip
     argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
     return {"args": argv, "env": env, "timeout": 600}
 

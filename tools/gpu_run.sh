@@ -10,13 +10,14 @@
 #      card the margins ablation: the cpu preset with each tools/margin_variants/*.json (GPU_SEEDS
 #      vmapped seeds each, all at once; docs/gait.md "Margins"), stopped at the step's deadline;
 #      every run packed with the logs into one file (the ablation runs as checkpoints, evaluated
-#      as RUN_DIR@SEED_INDEX; the gpu run also as one exported .npz per seed);
+#      as RUN_DIR@SEED_INDEX; the gpu run also as one exported .npz per seed), and the
+#      joystick-gpu preset (GPU_SEEDS seeds) beside them, packed as ablation/joystick_gpu;
 #   c. the scaling rows (1 K ... 32 K envs) and the paper preset's 1- and 5-seed rows, if time is left.
 # OUT_DIR gets at most 8 files, none in subfolders: card.txt, bench.json, bench.log, train.log,
 # gpu_run.tgz, scaling.json, scaling.log, summary.json (every step: rc, wall, deadline).
 # --tiny shrinks every step to seconds of work (CPU test: tests/test_gpu_run.py); GPU_RUN_SKIP
-# (e.g. "bench ablation scaling") leaves steps out, GPU_RUN_VARIANTS names the ablation's variants
-# (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s).
+# (e.g. "bench ablation joystick scaling") leaves steps out, GPU_RUN_VARIANTS names the
+# ablation's variants (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s).
 set -uo pipefail
 out=${1:?usage: tools/gpu_run.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -46,6 +47,7 @@ if [ "$tiny" = "--tiny" ]; then
               --rounds 1 --skip-brax)
   train_args=(--preset smoke)
   ablation_preset=smoke
+  joystick_preset=smoke
   scaling_args=(--num-envs 8 --unroll-length 4 --num-minibatches 2 --num-epochs 1 --iterations 1
                 --rounds 1 --skip-brax --scaling 8,16)
   seeds=${GPU_SEEDS:-2}; a=120; b=240; c=240; budget=${GPU_RUN_BUDGET_S:-900}
@@ -53,6 +55,7 @@ else
   bench_args=(--num-envs 4096 --compare env.reset_mode=cached)
   train_args=(--preset gpu)
   ablation_preset=cpu
+  joystick_preset=joystick-gpu
   scaling_args=(--skip-brax --scaling 1024,4096,8192,16384,32768 --paper-seeds 1,5
                 --paper-iterations 30)
   seeds=${GPU_SEEDS:-3}; a=150; b=270; c=540
@@ -76,11 +79,20 @@ if [[ " ${GPU_RUN_SKIP:-} " != *" ablation "* ]]; then
       --run-dir "$run/ablation/$name" --overwrite > "$run/ablation/$name.log" 2>&1 &
   done
 fi
+if [[ " ${GPU_RUN_SKIP:-} " != *" joystick "* ]]; then
+  # The joystick-gpu preset (docs/joystick.md) beside them, packed with the ablation runs.
+  left=$(( budget - ($(date +%s) - t0) ))
+  joy_limit=$(( b < left - 40 ? b : left - 40 ))
+  variants+=("joystick_gpu")
+  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s TERM "$joy_limit" python3 -m quadjax.train \
+    --preset "${joystick_preset}" --num-seeds "$seeds" --run-dir "$run/ablation/joystick_gpu" \
+    --overwrite > "$run/ablation/joystick_gpu.log" 2>&1 &
+fi
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train "$b" "$out/train_full.log" python3 -m quadjax.train \
   "${train_args[@]}" --num-seeds "$seeds" --run-dir "$run/gpu" --overwrite
 wait  # the ablation runs (each stops at its deadline with a checkpoint)
 if ((${#variants[@]})); then
-  steps+=("\"ablation\": {\"variants\": \"${variants[*]}\", \"deadline_s\": $abl_limit}")
+  steps+=("\"ablation\": {\"variants\": \"${variants[*]}\", \"deadline_s\": ${abl_limit:-$joy_limit}}")
 else
   steps+=("\"ablation\": {\"skipped\": \"GPU_RUN_SKIP\"}")
 fi
