@@ -69,9 +69,28 @@ def test_tracking_terms_by_hand():
     assert batch["tracking_lin_vel"].shape == (5,)
 
 
+def test_progress_is_the_velocity_along_the_command_capped_at_its_speed():
+    cmd = jnp.asarray([0.6, 0.8, -0.5])  # 1 m/s along (0.6, 0.8), turning right at 0.5 rad/s
+    got = lambda v, w: float(command.progress(cmd, jnp.asarray(v), jnp.asarray(w)))
+    assert got([0.0, 0.0], 0.0) == pytest.approx(0.0)  # standing still earns nothing
+    assert got([0.3, 0.4], -0.2) == pytest.approx(0.5 + 0.2, rel=1e-5)  # half way, in part
+    assert got([0.8, -0.6], 0.0) == pytest.approx(0.0, abs=1e-6)  # across the command
+    assert got([1.2, 1.6], -2.0) == pytest.approx(1.0 + 0.5, rel=1e-5)  # capped at the command
+    assert got([-0.6, -0.8], 0.5) == pytest.approx(-1.0 - 0.5, rel=1e-5)  # the wrong way costs
+    zero = jnp.zeros(3)  # no command, no progress term, whatever the motion
+    assert float(command.progress(zero, jnp.asarray([0.7, -0.3]), jnp.asarray(0.4))) == 0.0
+    weighted = CommandConfig(enabled=True, progress_weight=0.5)
+    total, metrics = command.tracking_reward(cmd, cmd[:2], cmd[2], weighted)
+    assert float(metrics["reward/tracking_progress"]) == pytest.approx(0.5 * 1.5, rel=1e-5)
+    assert float(total) == pytest.approx(1.0 + 0.5 + 0.75, rel=1e-5)
+    _, off = command.tracking_reward(cmd, cmd[:2], cmd[2], CONFIG)
+    assert float(off["reward/tracking_progress"]) == 0.0  # off by default
+
+
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
-                {"linear_sigma": 0.0}, {"angular_weight": -1.0}):  # fmt: skip
+                {"linear_sigma": 0.0}, {"angular_weight": -1.0},
+                {"progress_weight": -0.1}):  # fmt: skip
         with pytest.raises(ValueError, match="command"):
             CommandConfig(**bad)
     with pytest.raises(ValueError, match="reset_mode"):

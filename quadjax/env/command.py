@@ -7,6 +7,7 @@ heading frame (world frame turned by the base's yaw, so level), ω_z the yaw rat
 
     tracking_lin_vel = exp(−‖v_cmd,xy − v_xy‖² / σ_lin)
     tracking_ang_vel = exp(−(ω_cmd − ω_z)² / σ_ang)
+    tracking_progress = min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn ω_cmd, |ω_cmd|)   (weight 0: off)
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from quadjax.env.config import CommandConfig
 
 Array = jax.Array | np.ndarray
 
-TERMS: tuple[str, ...] = ("tracking_lin_vel", "tracking_ang_vel")
+TERMS: tuple[str, ...] = ("tracking_lin_vel", "tracking_ang_vel", "tracking_progress")
 """Tracking term names (logged as ``reward/<term>``, weighted)."""
 ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")
 """Per-step tracking errors, logged unweighted: ‖v_cmd,xy − v_xy‖ m/s and |ω_cmd − ω_z| rad/s."""
@@ -77,15 +78,27 @@ def tracking_terms(
 
     ``command`` [..., 3]; ``velocity_xy`` [..., 2] heading frame, m/s; ``yaw_rate`` [...] rad/s.
     """
-    command = jnp.asarray(command)
-    lin_err2 = jnp.sum(jnp.square(command[..., :2] - jnp.asarray(velocity_xy)), axis=-1)
-    ang_err = command[..., 2] - jnp.asarray(yaw_rate)
+    command, velocity_xy, yaw_rate = (jnp.asarray(a) for a in (command, velocity_xy, yaw_rate))
+    lin_err2 = jnp.sum(jnp.square(command[..., :2] - velocity_xy), axis=-1)
+    ang_err = command[..., 2] - yaw_rate
     return {
         "tracking_lin_vel": jnp.exp(-lin_err2 / config.linear_sigma),
         "tracking_ang_vel": jnp.exp(-jnp.square(ang_err) / config.angular_sigma),
+        "tracking_progress": progress(command, velocity_xy, yaw_rate),
         "tracking_lin_vel_error": jnp.sqrt(lin_err2),
         "tracking_ang_vel_error": jnp.abs(ang_err),
     }
+
+
+def progress(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
+    """[...] min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn ω_cmd, |ω_cmd|): the velocity along the
+    command (m/s, plus rad/s for the yaw part), capped at the commanded speed; each part is 0
+    where its command is 0. Arguments as ``tracking_terms``."""
+    command = jnp.asarray(command)
+    speed = jnp.linalg.norm(command[..., :2], axis=-1)
+    along = jnp.sum(jnp.asarray(velocity_xy) * command[..., :2], axis=-1) / jnp.maximum(speed, 1e-6)
+    turn = jnp.asarray(yaw_rate) * jnp.sign(command[..., 2])
+    return jnp.minimum(along, speed) + jnp.minimum(turn, jnp.abs(command[..., 2]))
 
 
 def tracking_reward(

@@ -198,6 +198,11 @@ class CommandConfig:
     """σ_lin of the linear tracking term, (m/s)²."""
     angular_sigma: float = 0.25
     """σ_ang of the yaw-rate tracking term, (rad/s)²."""
+    progress_weight: float = 0.0
+    """Weight of the progress term min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn c_ω, |c_ω|) (m/s and
+    rad/s): the velocity along the command, capped at the commanded speed. Linear where the
+    tracking terms are flat (far from the command), so a policy that stands still is paid for
+    its first steps the right way (0: off, the tracking terms alone)."""
 
     def __post_init__(self) -> None:
         for name in ("vx_range", "vy_range", "wz_range"):
@@ -208,15 +213,19 @@ class CommandConfig:
             raise ValueError(f"command zero_share must lie in [0, 1], got {self.zero_share}")
         if self.resample_s < 0:
             raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
-        if self.linear_weight < 0 or self.angular_weight < 0:
-            raise ValueError("command linear_weight and angular_weight must be >= 0")
+        if self.linear_weight < 0 or self.angular_weight < 0 or self.progress_weight < 0:
+            raise ValueError("command linear_, angular_ and progress_weight must be >= 0")
         if self.linear_sigma <= 0 or self.angular_sigma <= 0:
             raise ValueError("command linear_sigma and angular_sigma must be > 0")
 
     @property
     def weights(self) -> dict[str, float]:
         """Signed weights of the tracking terms (logged as ``reward/<term>``)."""
-        return {"tracking_lin_vel": self.linear_weight, "tracking_ang_vel": self.angular_weight}
+        return {
+            "tracking_lin_vel": self.linear_weight,
+            "tracking_ang_vel": self.angular_weight,
+            "tracking_progress": self.progress_weight,
+        }
 
 
 @dataclasses.dataclass(frozen=True)
