@@ -206,11 +206,18 @@ def joystick_env(env: EnvConfig) -> EnvConfig:
 
 
 def joystick() -> RunConfig:
-    """The ``cpu`` preset's walker options, margins and geometry with velocity commands
-    (``joystick_env``), for 3 M steps (docs/joystick.md)."""
+    """The ``cpu`` preset's walker options and geometry with velocity commands (``joystick_env``)
+    for 1.66 M steps, without the margins (a CPU budget learns to follow commands without them,
+    not with them; docs/joystick.md): motor strength 1, no payload, Table 2 ground friction, up
+    to one step of latency, no headroom term; tracking kernels σ = 0.5 and the progress term
+    (weight 0.5)."""
     config = cpu()
-    ppo = dataclasses.replace(config.ppo, total_steps=3_000_000)
-    return dataclasses.replace(config, env=joystick_env(config.env), ppo=ppo)
+    env = joystick_env(walker_env())
+    command = dataclasses.replace(
+        env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5
+    )
+    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000)
+    return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
 
 
 def joystick_gpu() -> RunConfig:

@@ -105,6 +105,12 @@ def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_the
         assert env.command.vy_range == (-0.5, 0.5) and env.command.wz_range == (-1.0, 1.0)
         r = env.reward
         assert r.velocity_weight == r.heading_weight == r.lateral_velocity_weight == 0.0
-        assert r.torque_headroom_weight == cfg.preset("cpu").env.reward.torque_headroom_weight
+    gpu, cpu = cfg.preset("joystick-gpu").env, cfg.preset("joystick").env
+    assert gpu.randomize == cfg.preset("gpu").env.randomize  # the margins, on the GPU
+    assert gpu.reward.torque_headroom_weight == cfg.preset("gpu").env.reward.torque_headroom_weight
+    assert cpu.randomize.motor_strength_range == (1.0, 1.0) and cpu.action_latency_max == 1
+    assert cpu.randomize.payload_mass_range == (0.0, 0.0) and cpu.reward.torque_headroom_weight == 0
+    assert cpu.randomize.enabled and cpu.randomize.ground_friction_range == (0.4, 1.2)  # Table 2
+    assert cpu.command.progress_weight == 0.5 and cpu.command.linear_sigma == 0.5
     assert cfg.preset("joystick-gpu").ppo.num_envs == 4096
     assert not cfg.preset("paper").env.command.enabled and not cfg.preset("cpu").env.command.enabled
