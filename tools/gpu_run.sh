@@ -68,31 +68,29 @@ run=/tmp/quadjax_gpu_run
 rm -rf "$run"
 mkdir -p "$run/ablation"
 variants=()
+left=$(( budget - ($(date +%s) - t0) ))
+abl_limit=$(( b < left - 40 ? b : left - 40 ))  # the deadline of every run beside the gpu run
+# beside NAME TRAIN_ARGS...: one training in the background until abl_limit, packed as ablation/NAME.
+beside() {
+  local name=$1; shift
+  variants+=("$name")
+  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s TERM "$abl_limit" python3 -m quadjax.train \
+    "$@" --num-seeds "$seeds" --run-dir "$run/ablation/$name" --overwrite \
+    > "$run/ablation/$name.log" 2>&1 &
+}
 if [[ " ${GPU_RUN_SKIP:-} " != *" ablation "* ]]; then
-  left=$(( budget - ($(date +%s) - t0) ))
-  abl_limit=$(( b < left - 40 ? b : left - 40 ))
   for name in ${GPU_RUN_VARIANTS:-$(basename -s .json tools/margin_variants/*.json)}; do
-    cfg=tools/margin_variants/$name.json
-    variants+=("$name")
-    XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s TERM "$abl_limit" python3 -m quadjax.train \
-      --preset "${ablation_preset}" --config "$cfg" --num-seeds "$seeds" \
-      --run-dir "$run/ablation/$name" --overwrite > "$run/ablation/$name.log" 2>&1 &
+    beside "$name" --preset "${ablation_preset}" --config "tools/margin_variants/$name.json"
   done
 fi
 if [[ " ${GPU_RUN_SKIP:-} " != *" joystick "* ]]; then
-  # The joystick-gpu preset (docs/joystick.md) beside them, packed with the ablation runs.
-  left=$(( budget - ($(date +%s) - t0) ))
-  joy_limit=$(( b < left - 40 ? b : left - 40 ))
-  variants+=("joystick_gpu")
-  XLA_PYTHON_CLIENT_PREALLOCATE=false timeout -s TERM "$joy_limit" python3 -m quadjax.train \
-    --preset "${joystick_preset}" --num-seeds "$seeds" --run-dir "$run/ablation/joystick_gpu" \
-    --overwrite > "$run/ablation/joystick_gpu.log" 2>&1 &
+  beside joystick_gpu --preset "${joystick_preset}"  # docs/joystick.md, beside the ablation
 fi
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train "$b" "$out/train_full.log" python3 -m quadjax.train \
   "${train_args[@]}" --num-seeds "$seeds" --run-dir "$run/gpu" --overwrite
 wait  # the ablation runs (each stops at its deadline with a checkpoint)
 if ((${#variants[@]})); then
-  steps+=("\"ablation\": {\"variants\": \"${variants[*]}\", \"deadline_s\": ${abl_limit:-$joy_limit}}")
+  steps+=("\"ablation\": {\"variants\": \"${variants[*]}\", \"deadline_s\": $abl_limit}")
 else
   steps+=("\"ablation\": {\"skipped\": \"GPU_RUN_SKIP\"}")
 fi
