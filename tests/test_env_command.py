@@ -87,10 +87,29 @@ def test_progress_is_the_velocity_along_the_command_capped_at_its_speed():
     assert float(off["reward/tracking_progress"]) == 0.0  # off by default
 
 
+def test_standing_is_the_base_speed_only_while_told_to_stand():
+    zero, moving = jnp.zeros(3), jnp.asarray([0.0, 0.0, 0.3])  # a turn in place is not standing
+    got = lambda c, v, w: float(command.standing(c, jnp.asarray(v), jnp.asarray(w)))
+    assert got(zero, [0.0, 0.0], 0.0) == 0.0  # still: nothing to pay
+    assert got(zero, [0.03, -0.04], 0.0) == pytest.approx(0.05, rel=1e-5)  # linear in the drift
+    assert got(zero, [0.0, 0.0], -0.2) == pytest.approx(0.2, rel=1e-5)
+    assert got(moving, [0.6, 0.8], 0.3) == 0.0  # any command: the tracking terms' business
+    batch = command.standing(jnp.stack([zero, moving]), jnp.ones((2, 2)), jnp.zeros(2))
+    np.testing.assert_allclose(batch, [math.sqrt(2), 0.0], rtol=1e-5)
+    weighted = CommandConfig(enabled=True, standing_weight=2.0)
+    total, metrics = command.tracking_reward(zero, jnp.asarray([0.3, 0.4]), jnp.asarray(0.0),
+                                             weighted)  # fmt: skip
+    assert float(metrics["reward/tracking_standing"]) == pytest.approx(-2.0 * 0.5, rel=1e-5)
+    lin, ang = math.exp(-0.25 / 0.25), 0.5  # the kernels at 0.5 m/s off and on the yaw command
+    assert float(total) == pytest.approx(lin + ang - 1.0, rel=1e-5)
+    _, off = command.tracking_reward(zero, jnp.asarray([0.3, 0.4]), jnp.asarray(0.0), CONFIG)
+    assert float(off["reward/tracking_standing"]) == 0.0  # off by default
+
+
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
                 {"linear_sigma": 0.0}, {"angular_weight": -1.0},
-                {"progress_weight": -0.1}):  # fmt: skip
+                {"progress_weight": -0.1}, {"standing_weight": -1.0}):  # fmt: skip
         with pytest.raises(ValueError, match="command"):
             CommandConfig(**bad)
     with pytest.raises(ValueError, match="reset_mode"):

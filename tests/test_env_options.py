@@ -90,7 +90,7 @@ def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
     shaping = m["reward/heading"] + m["reward/action_rate"] + m["reward/termination"]
     shaping += m["reward/torque_headroom"]
     tracking = m["reward/tracking_lin_vel"] + m["reward/tracking_ang_vel"]
-    tracking += m["reward/tracking_progress"]  # weight 0 in this config
+    tracking += m["reward/tracking_progress"] + m["reward/tracking_standing"]  # weights 0 here
     assert 0 < tracking <= 1.5
     assert float(s1.reward) == pytest.approx(paper + shaping + tracking, rel=1e-5, abs=1e-6)
 

@@ -8,6 +8,7 @@ heading frame (world frame turned by the base's yaw, so level), ω_z the yaw rat
     tracking_lin_vel = exp(−‖v_cmd,xy − v_xy‖² / σ_lin)
     tracking_ang_vel = exp(−(ω_cmd − ω_z)² / σ_ang)
     tracking_progress = min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn ω_cmd, |ω_cmd|)   (weight 0: off)
+    tracking_standing = [c = 0] · (‖v_xy‖ + |ω_z|)          (a penalty, weight −w; 0: off)
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from quadjax.env.config import CommandConfig
 
 Array = jax.Array | np.ndarray
 
-TERMS: tuple[str, ...] = ("tracking_lin_vel", "tracking_ang_vel", "tracking_progress")
+TERMS: tuple[str, ...] = (
+    "tracking_lin_vel", "tracking_ang_vel", "tracking_progress", "tracking_standing"
+)
 """Tracking term names (logged as ``reward/<term>``, weighted)."""
 ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")
 """Per-step tracking errors, logged unweighted: ‖v_cmd,xy − v_xy‖ m/s and |ω_cmd − ω_z| rad/s."""
@@ -85,6 +88,7 @@ def tracking_terms(
         "tracking_lin_vel": jnp.exp(-lin_err2 / config.linear_sigma),
         "tracking_ang_vel": jnp.exp(-jnp.square(ang_err) / config.angular_sigma),
         "tracking_progress": progress(command, velocity_xy, yaw_rate),
+        "tracking_standing": standing(command, velocity_xy, yaw_rate),
         "tracking_lin_vel_error": jnp.sqrt(lin_err2),
         "tracking_ang_vel_error": jnp.abs(ang_err),
     }
@@ -99,6 +103,16 @@ def progress(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
     along = jnp.sum(jnp.asarray(velocity_xy) * command[..., :2], axis=-1) / jnp.maximum(speed, 1e-6)
     turn = jnp.asarray(yaw_rate) * jnp.sign(command[..., 2])
     return jnp.minimum(along, speed) + jnp.minimum(turn, jnp.abs(command[..., 2]))
+
+
+def standing(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
+    """[...] ‖v_xy‖ + |ω_z| (m/s plus rad/s) where the command is zero, else 0: the base's speed
+    while it is told to stand. Linear, so the slow drift the tracking kernels barely see (0.06 m/s
+    costs exp(−0.06²/σ) ≈ 0.99 of the term) is paid for. Arguments as ``tracking_terms``."""
+    command = jnp.asarray(command)
+    still = jnp.all(command == 0.0, axis=-1)
+    speed = jnp.linalg.norm(jnp.asarray(velocity_xy), axis=-1) + jnp.abs(jnp.asarray(yaw_rate))
+    return jnp.where(still, speed, 0.0)
 
 
 def tracking_reward(

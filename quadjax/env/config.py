@@ -203,6 +203,9 @@ class CommandConfig:
     rad/s): the velocity along the command, capped at the commanded speed. Linear where the
     tracking terms are flat (far from the command), so a policy that stands still is paid for
     its first steps the right way (0: off, the tracking terms alone)."""
+    standing_weight: float = 0.0
+    """Weight of the standing penalty ‖v_xy‖ + |ω_z| (m/s and rad/s) on the steps whose command is
+    zero: the drift while told to stand, linear where the tracking kernels are flat (0: off)."""
 
     def __post_init__(self) -> None:
         for name in ("vx_range", "vy_range", "wz_range"):
@@ -213,8 +216,10 @@ class CommandConfig:
             raise ValueError(f"command zero_share must lie in [0, 1], got {self.zero_share}")
         if self.resample_s < 0:
             raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
-        if self.linear_weight < 0 or self.angular_weight < 0 or self.progress_weight < 0:
-            raise ValueError("command linear_, angular_ and progress_weight must be >= 0")
+        weights = (self.linear_weight, self.angular_weight, self.progress_weight,
+                   self.standing_weight)  # fmt: skip
+        if min(weights) < 0:
+            raise ValueError("command linear_, angular_, progress_ and standing_weight must be >= 0")
         if self.linear_sigma <= 0 or self.angular_sigma <= 0:
             raise ValueError("command linear_sigma and angular_sigma must be > 0")
 
@@ -225,6 +230,7 @@ class CommandConfig:
             "tracking_lin_vel": self.linear_weight,
             "tracking_ang_vel": self.angular_weight,
             "tracking_progress": self.progress_weight,
+            "tracking_standing": -self.standing_weight,
         }
 
 
