@@ -23,7 +23,10 @@ from quadjax.env.config import CommandConfig
 Array = jax.Array | np.ndarray
 
 TERMS: tuple[str, ...] = (
-    "tracking_lin_vel", "tracking_ang_vel", "tracking_progress", "tracking_standing"
+    "tracking_lin_vel",
+    "tracking_ang_vel",
+    "tracking_progress",
+    "tracking_standing",
 )
 """Tracking term names (logged as ``reward/<term>``, weighted)."""
 ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")

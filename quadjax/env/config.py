@@ -219,7 +219,7 @@ class CommandConfig:
         weights = (self.linear_weight, self.angular_weight, self.progress_weight,
                    self.standing_weight)  # fmt: skip
         if min(weights) < 0:
-            raise ValueError("command linear_, angular_, progress_ and standing_weight must be >= 0")
+            raise ValueError("command linear_, angular_, progress_, standing_weight must be >= 0")
         if self.linear_sigma <= 0 or self.angular_sigma <= 0:
             raise ValueError("command linear_sigma and angular_sigma must be > 0")
 
