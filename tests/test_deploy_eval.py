@@ -17,6 +17,7 @@ import pytest
 from quadjax import eval as eval_cli
 from quadjax import export as export_cli
 from quadjax.deploy import evaluate as ev
+from quadjax.deploy import tables
 from quadjax.deploy.numpy_policy import NumpyPolicy
 from quadjax.env.reward import INCH
 from quadjax.train import main as train_main
@@ -130,12 +131,12 @@ def test_summary_of_signed_drifts_and_their_magnitudes():
 
 
 def test_tables_fit_130_characters():
-    for columns in (eval_cli._EPISODE_COLUMNS, eval_cli._SWEEP_COLUMNS):
-        assert len(eval_cli._header(columns)) <= 130
+    for columns in (tables.EPISODE_COLUMNS, tables.SWEEP_COLUMNS):
+        assert len(tables.header(columns)) <= 130
     row = {"episode": "mean", "fell": "10/10", "heading_drift_deg": -123.456,
            "lateral_drift_m": 45.678, "cog_osc_in": 1.5, "steps": 1000}  # fmt: skip
-    line = eval_cli._row(row, eval_cli._EPISODE_COLUMNS)
-    assert len(line) == len(eval_cli._header(eval_cli._EPISODE_COLUMNS))
+    line = tables.row(row, tables.EPISODE_COLUMNS)
+    assert len(line) == len(tables.header(tables.EPISODE_COLUMNS))
     assert "-123.5" in line and "+45.68" in line
 
 
@@ -309,9 +310,9 @@ def test_table_explains_the_dash_of_a_short_episode(capsys):
     settings = {"randomize": False, "seconds": 1.5, "settle_s": 2.0, "ctrl_dt": 0.02}
     settings.update(latency_steps=0, motor_strength=1.0, obs_noise=0.0, push=None)
     short = {"seed": 0, "steps": 75, "fell": False, "cog_osc_in": None, "cog_std_in": None}
-    eval_cli.print_table(bundle, settings, [short], {"falls": 0, "steps": 75, "cog_osc_in": None})
+    tables.print_table(bundle, settings, [short], {"falls": 0, "steps": 75, "cog_osc_in": None})
     *_, dash_row, footnote = capsys.readouterr().out.splitlines()
     assert " - " in dash_row and footnote.startswith("-: no value") and "2 s settle" in footnote
     long = {**short, "steps": 150, "cog_osc_in": 0.1, "cog_std_in": 0.02}
-    eval_cli.print_table(bundle, settings, [long], {"falls": 0, "steps": 150, "cog_osc_in": 0.1})
+    tables.print_table(bundle, settings, [long], {"falls": 0, "steps": 150, "cog_osc_in": 0.1})
     assert "no value" not in capsys.readouterr().out
