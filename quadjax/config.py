@@ -170,13 +170,22 @@ def paper() -> RunConfig:
     )
 
 
+CPU_64X64 = {"num_envs": 64, "unroll_length": 64, "minibatch_size": 1024, "max_grad_norm": None}
+"""The ``cpu`` preset's geometry before docs/gait.md "Small minibatches": 64 envs × 64 steps, 4
+minibatches of 1024 (16 gradient steps an iteration), no gradient clipping; ``joystick`` keeps
+it."""
+
+
 def cpu() -> RunConfig:
-    """Sized for ``make train`` on a 2-core CPU: the paper's 1 M steps at 64 envs, with the walker
-    options and the margins (``walker_env``, ``margin_env``, ``WALKER_STD``). About 1.2 k
-    env-steps/s on XLA:CPU's one thread of an idle core (17 min 25 s for the whole ``make train``
-    of a fresh clone, docs/results/cpu_preset); several times slower on a loaded machine."""
-    ppo = PPOConfig(num_envs=64, unroll_length=64, total_steps=1_000_000, num_epochs=4,
-                    minibatch_size=1024, iterations_per_call=5, **WALKER_STD)  # fmt: skip
+    """Sized for ``make train`` on a 2-core CPU: the paper's 1 M steps, with the walker options and
+    the margins (``walker_env``, ``margin_env``, ``WALKER_STD``), in the ``gpu`` preset's shape at
+    256 envs: 256 envs × 20 steps, 32 minibatches of 160, 4 epochs (128 gradient steps an
+    iteration), gradient clipping 1.0 (docs/gait.md "Small minibatches"). About as many
+    env-steps/s as the 64 × 64 geometry before it, whose whole ``make train`` took 17 min 25 s on
+    an idle fresh clone (docs/results/cpu_preset); several times slower on a loaded machine."""
+    ppo = PPOConfig(num_envs=256, unroll_length=20, total_steps=1_000_000, num_epochs=4,
+                    minibatch_size=160, max_grad_norm=1.0, iterations_per_call=5,
+                    **WALKER_STD)  # fmt: skip
     return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
@@ -206,17 +215,17 @@ def joystick_env(env: EnvConfig) -> EnvConfig:
 
 
 def joystick() -> RunConfig:
-    """The ``cpu`` preset's walker options and geometry with velocity commands (``joystick_env``)
-    for 1.66 M steps, without the margins (a CPU budget learns to follow commands without them,
-    not with them; docs/joystick.md): motor strength 1, no payload, Table 2 ground friction, up
-    to one step of latency, no headroom term; tracking kernels σ = 0.5 and the progress term
-    (weight 0.5)."""
+    """The ``cpu`` preset's walker options and its former 64 × 64 geometry (``CPU_64X64``) with
+    velocity commands (``joystick_env``) for 1.66 M steps, without the margins (a CPU budget
+    learns to follow commands without them, not with them; docs/joystick.md): motor strength 1,
+    no payload, Table 2 ground friction, up to one step of latency, no headroom term; tracking
+    kernels σ = 0.5 and the progress term (weight 0.5)."""
     config = cpu()
     env = joystick_env(walker_env())
     command = dataclasses.replace(
         env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5
     )
-    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000)
+    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000, **CPU_64X64)
     return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
 
 

@@ -25,6 +25,9 @@ def test_paper_preset_is_the_papers_protocol():
     assert p.actor_hidden == (200, 100) and p.critic_hidden == (200, 100)
     g = cfg.preset("gpu").ppo
     assert (g.num_envs, g.unroll_length, g.num_minibatches, g.num_epochs) == (4096, 20, 32, 4)
+    c, j = cfg.preset("cpu").ppo, cfg.preset("joystick").ppo  # the gpu shape at 256 envs; 64 × 64
+    assert (c.num_envs, c.unroll_length, c.num_minibatches, c.max_grad_norm) == (256, 20, 32, 1.0)
+    assert (j.num_envs, j.unroll_length, j.num_minibatches, j.max_grad_norm) == (64, 64, 4, None)
 
 
 def test_flags_override_preset_and_file(tmp_path):
