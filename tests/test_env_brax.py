@@ -4,12 +4,14 @@ import functools
 
 import jax
 import numpy as np
+import pytest
 from brax.training.agents.ppo import networks as ppo_networks
 from brax.training.agents.ppo import train as ppo
 
 from quadjax.env.brax_env import BraxSpotEnv
 
 
+@pytest.mark.timeout(900)  # all compilation: 54 s idle, 220 s beside a training, > 300 s beside two
 def test_brax_ppo_runs_two_iterations():
     env = BraxSpotEnv()
     assert (env.observation_size, env.action_size, env.backend) == (48, 12, "mjx")
