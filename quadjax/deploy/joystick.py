@@ -32,7 +32,7 @@ import numpy as np
 
 from quadjax.config import first_line
 from quadjax.deploy import evaluate as ev
-from quadjax.deploy import gait
+from quadjax.deploy import gait, tables
 
 SETTLE_S = 0.5
 """Seconds after every command change that the tracking figures leave out."""
@@ -284,20 +284,9 @@ _TABLE = (
 
 def table_lines(summary: dict[str, Any]) -> list[str]:
     """The per-segment table of ``summarize``'s result and a final row of the overall figures."""
-
-    def cell(value: Any, spec: str, width: int) -> str:
-        if value is None:
-            text = "-"
-        elif isinstance(value, list):
-            text = " ".join(f"{v:+.2f}" for v in value)
-        else:
-            text = format(value, spec) if spec else str(value)
-        return text.rjust(width)
-
-    lines = ["  ".join(head for _, head, _ in _TABLE)]
-    for row in summary["segments"]:
-        lines.append("  ".join(cell(row.get(k), spec, len(h)) for k, h, spec in _TABLE))
-    overall = {**summary, "segment": None, "command": None, "episodes": summary["episodes"]}
-    line = "  ".join(cell(overall.get(k), spec, len(h)) for k, h, spec in _TABLE)
+    lines = [tables.header(_TABLE)]
+    lines += [tables.row(row, _TABLE) for row in summary["segments"]]
+    overall = {**summary, "segment": None, "command": None}
+    line = tables.row(overall, _TABLE)
     lines.append("overall" + line[len("overall") :])
     return lines

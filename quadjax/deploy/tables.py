@@ -1,13 +1,16 @@
 """The tables ``python -m quadjax.eval`` prints: the per-episode table with its row of means, the
-sweep's rows, and the phrase naming the robustness options in effect (the JSON holds every metric,
-these the main ones)."""
+sweep's rows (and, through ``header`` and ``row``, the joystick segments' of deploy/joystick.py),
+and the phrase naming the robustness options in effect (the JSON holds every metric, these the
+main ones)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from quadjax.deploy import evaluate as ev
-from quadjax.deploy.load import PolicyBundle
+
+if TYPE_CHECKING:
+    from quadjax.deploy.load import PolicyBundle
 
 # (key, header, format): the column width is the header's. Both tables stay within 130 characters;
 # cog_std_in, distance_m, com_vz_rms, foot_slip, torque_mean_nm and return are in the JSON only.
@@ -29,8 +32,11 @@ SWEEP_COLUMNS = (
 
 
 def cell(value: Any, spec: str) -> str:
+    """``value`` formatted by ``spec``: "-" for None, a list as signed 2-decimal numbers, yes/no."""
     if value is None:
         return "-"
+    if isinstance(value, list):
+        return " ".join(f"{v:+.2f}" for v in value)
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, int | float) and spec:
