@@ -70,6 +70,10 @@ class PPOConfig:
     sigmoid(θ) per joint, θ learned (the entropy bonus cannot inflate σ past std_max)."""
     std_max: float = 0.0
     """Upper bound of σ (0: unbounded σ = exp(log_std), the paper's plain Gaussian)."""
+    std_max_final: float = 0.0
+    """With ``std_max`` > 0: the upper bound at the run's last iteration; the bound falls linearly
+    from ``std_max`` to it over ``total_steps`` (σ = std_min + (bound − std_min) · sigmoid(θ)), so
+    the gait is learnt under the noise it is deployed without (0: the bound stays ``std_max``)."""
     normalize_observations: bool = True
     """Standardize observations with running mean / variance."""
 
@@ -137,7 +141,12 @@ class PPOConfig:
                     f"bounded sigma needs 0 <= std_min < exp(init_log_std) < std_max, got "
                     f"{low} < {init:.4g} < {high}"
                 )
-        elif self.std_min:
-            raise ValueError("std_min needs std_max > 0 (bounded sigma)")
+        elif self.std_min or self.std_max_final:
+            raise ValueError("std_min and std_max_final need std_max > 0 (bounded sigma)")
+        if self.std_max_final and not self.std_min < self.std_max_final <= self.std_max:
+            raise ValueError(
+                f"std_max_final needs std_min < std_max_final <= std_max, got {self.std_min} < "
+                f"{self.std_max_final} <= {self.std_max}"
+            )
         if any(w < 1 for w in (*self.actor_hidden, *self.critic_hidden)):
             raise ValueError("hidden layer widths must be >= 1")

@@ -79,15 +79,17 @@ def ppo_loss(
     normalizer: obs_norm.NormalizerState,
     batch: Minibatch,
     config: PPOConfig,
+    progress: jax.Array | float = 0.0,
 ) -> tuple[jax.Array, LossMetrics]:
     """``total = policy_loss + value_coef * value_loss - entropy_coef * entropy`` on one minibatch.
 
-    ``normalizer`` is the one the behaviour policy used (it is not updated within an iteration, so
-    the probability ratio starts at exactly 1).
+    ``normalizer`` and ``progress`` (the share of the run done, for σ's bound) are the ones the
+    behaviour policy used (neither changes within an iteration, so the probability ratio starts
+    at exactly 1).
     """
     obs = obs_norm.normalize(normalizer, batch.obs)
     mean = networks.mean(params, obs)
-    log_std = networks.log_std(params)
+    log_std = networks.log_std(params, progress)
     log_prob = gaussian_log_prob(batch.raw_action, mean, log_std)
     advantage = standardize(batch.advantage) if config.normalize_advantages else batch.advantage
     pi_loss, kl, clip_frac = clipped_policy_loss(

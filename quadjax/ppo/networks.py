@@ -99,7 +99,9 @@ class PPONetworks:
     init_log_std: float = 0.0
     std_min: float = 0.0
     std_max: float = 0.0
-    """0: σ = exp(θ); > 0: σ = std_min + (std_max − std_min) · sigmoid(θ)."""
+    """0: σ = exp(θ); > 0: σ = std_min + (bound − std_min) · sigmoid(θ), bound = ``std_max``."""
+    std_max_final: float = 0.0
+    """> 0: the bound falls linearly from ``std_max`` (progress 0) to this (progress 1)."""
 
     def init(self, key: jax.Array) -> NetworkParams:
         """Fresh parameters (σ = exp(init_log_std) either way); ``key`` is consumed."""
@@ -115,11 +117,16 @@ class PPONetworks:
             critic=self.critic.init(critic_key, dummy),
         )
 
-    def log_std(self, params: NetworkParams) -> jax.Array:
-        """``[action_dim]`` log σ of the policy."""
+    def log_std(self, params: NetworkParams, progress: jax.Array | float = 0.0) -> jax.Array:
+        """``[action_dim]`` log σ of the policy; ``progress`` ∈ [0, 1] is the share of the run
+        done (it moves σ's upper bound only with ``std_max_final``)."""
         if not self.std_max:
             return params.log_std
-        span = self.std_max - self.std_min
+        bound = self.std_max
+        if self.std_max_final:
+            share = jnp.clip(progress, 0.0, 1.0)
+            bound = self.std_max + (self.std_max_final - self.std_max) * share
+        span = bound - self.std_min
         return jnp.log(self.std_min + span * jax.nn.sigmoid(params.log_std))
 
     def mean(self, params: NetworkParams, obs: jax.Array) -> jax.Array:
@@ -141,6 +148,7 @@ def make_networks(obs_dim: int, action_dim: int, config: PPOConfig) -> PPONetwor
         init_log_std=config.init_log_std,
         std_min=config.std_min,
         std_max=config.std_max,
+        std_max_final=config.std_max_final,
     )
 
 
@@ -149,17 +157,18 @@ def make_policy(
     params: NetworkParams,
     normalizer: obs_norm.NormalizerState,
     deterministic: bool = False,
+    progress: jax.Array | float = 0.0,
 ) -> Policy:
     """``policy(obs [..., obs_dim], key) -> (action in [-1, 1], PolicyExtras)``.
 
     Raw observations go in (normalization is part of the policy). ``key`` may be None when
     ``deterministic``; then the action is ``clip(mean)`` and the extras hold the mean and its
-    log-probability.
+    log-probability. ``progress``: the share of the run done (``PPONetworks.log_std``).
     """
 
     def policy(obs: jax.Array, key: jax.Array | None = None) -> tuple[jax.Array, PolicyExtras]:
         mean = networks.mean(params, obs_norm.normalize(normalizer, obs))
-        log_std = networks.log_std(params)
+        log_std = networks.log_std(params, progress)
         if deterministic:
             raw = mean
         else:
