@@ -1,5 +1,6 @@
 """PPO loss pieces on hand-worked numbers."""
 
+import dataclasses
 import math
 
 import jax
@@ -76,6 +77,23 @@ def test_bounded_sigma_starts_at_init_and_stays_in_bounds():
     assert float(jax.grad(ent)(jnp.zeros(3)).min()) > 0
 
 
+def test_sigma_bound_falls_linearly_to_std_max_final():
+    config = PPOConfig(init_log_std=math.log(0.3), std_min=0.05, std_max=0.4, std_max_final=0.1)
+    networks = make_networks(4, 3, config)
+    params = networks.init(jax.random.PRNGKey(0))
+    share = (0.3 - 0.05) / (0.4 - 0.05)  # sigmoid(θ) at init
+    for progress, bound in ((0.0, 0.4), (0.5, 0.25), (1.0, 0.1), (2.0, 0.1), (-1.0, 0.4)):
+        sigma = jnp.exp(networks.log_std(params, progress))
+        np.testing.assert_allclose(sigma, 0.05 + (bound - 0.05) * share, rtol=1e-5)
+    # Without std_max_final the bound stays: progress changes nothing.
+    fixed = make_networks(4, 3, dataclasses.replace(config, std_max_final=0.0))
+    np.testing.assert_allclose(jnp.exp(fixed.log_std(params, 1.0)), 0.3, rtol=1e-5)
+    # The same θ stays in [std_min, bound] at every progress.
+    for theta in (-100.0, 100.0):
+        sigma = jnp.exp(networks.log_std(params.replace(log_std=jnp.full(3, theta)), 0.75))
+        assert 0.05 - 1e-6 <= float(sigma.min()) and float(sigma.max()) <= 0.175 + 1e-6
+
+
 def test_unbounded_sigma_is_exp_log_std():
     networks = make_networks(4, 3, PPOConfig(init_log_std=0.3))
     params = networks.init(jax.random.PRNGKey(0))
@@ -86,6 +104,10 @@ def test_bounded_sigma_config_is_validated():
     import pytest
 
     for bad in ({"std_min": 0.1}, {"std_max": 0.6, "init_log_std": 0.0},
-                {"std_max": 0.6, "std_min": 0.7, "init_log_std": -1.0}):  # fmt: skip
+                {"std_max": 0.6, "std_min": 0.7, "init_log_std": -1.0},
+                {"std_max_final": 0.1},  # needs a bounded sigma
+                {"std_max": 0.6, "init_log_std": -1.0, "std_max_final": 0.7},  # above std_max
+                {"std_max": 0.6, "std_min": 0.1, "init_log_std": -1.0, "std_max_final": 0.1},
+                ):  # fmt: skip
         with pytest.raises(ValueError):
             PPOConfig(**bad).validate()

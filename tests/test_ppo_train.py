@@ -1,6 +1,7 @@
 """The jitted PPO iteration on the toy point-mass env (same contract as the Spot env)."""
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
@@ -68,6 +69,18 @@ def test_num_seeds_vmaps_independent_agents(single):
     _, one = single.iteration(single.init(jax.random.fold_in(key, 1)))
     np.testing.assert_allclose(metrics["policy_loss"][:, 1], one["policy_loss"], rtol=1e-4,
                                atol=1e-6)  # fmt: skip
+
+
+def test_sigma_bound_falls_over_the_run():
+    config = dataclasses.replace(TINY, init_log_std=math.log(0.3), std_min=0.05, std_max=0.4,
+                                 std_max_final=0.1, total_steps=4 * 32, learning_rate=1e-6)
+    trainer = make_train(PointMass(), config)  # 4 iterations, progress 0, 1/3, 2/3, 1
+    state, first = trainer.iteration(trainer.init(jax.random.PRNGKey(0)))
+    _, last = trainer.iteration(state)
+    share = (0.3 - 0.05) / 0.35  # sigmoid(θ), unchanged at this learning rate
+    want = [0.05 + (bound - 0.05) * share for bound in (0.4, 0.3, 0.2, 0.1)]
+    got = np.concatenate([first["action_std"], last["action_std"]])
+    np.testing.assert_allclose(got, want, rtol=1e-3)
 
 
 def test_nan_reward_is_flagged_non_finite():
