@@ -72,8 +72,9 @@ def test_num_seeds_vmaps_independent_agents(single):
 
 
 def test_sigma_bound_falls_over_the_run():
-    config = dataclasses.replace(TINY, init_log_std=math.log(0.3), std_min=0.05, std_max=0.4,
-                                 std_max_final=0.1, total_steps=4 * 32, learning_rate=1e-6)
+    bounds = {"std_min": 0.05, "std_max": 0.4, "std_max_final": 0.1}
+    config = dataclasses.replace(TINY, init_log_std=math.log(0.3), total_steps=4 * 32,
+                                 learning_rate=1e-6, **bounds)  # fmt: skip
     trainer = make_train(PointMass(), config)  # 4 iterations, progress 0, 1/3, 2/3, 1
     state, first = trainer.iteration(trainer.init(jax.random.PRNGKey(0)))
     _, last = trainer.iteration(state)
