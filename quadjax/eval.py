@@ -3,13 +3,13 @@
 CHECKPOINT is a run directory (its latest checkpoint), one ``checkpoints/<iteration>`` directory,
 or a ``.npz`` or ``.onnx`` written by ``python -m quadjax.export`` (an ``.onnx`` runs in
 onnxruntime). Everything else (control loop, action mapping, observation layout, normalizer,
-network) comes from it. Actions are deterministic (the policy mean); physics are nominal and
-sensors noise-free unless ``--randomize`` (Table 2); latency, motor strength, a payload,
-observation noise and pushes are off unless asked for. Metric and option definitions:
-``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the JSON holds every metric, the table the
-main ones. A joystick run (docs/joystick.md) is driven by ``--command VX,VY,WZ``, by
-``--command-schedule course|FILE.json`` (tracking figures per segment, and a plot beside the
-JSON) or by hand with ``--viewer --teleop``.
+network) comes from it. Actions are deterministic (the policy mean; ``--action-noise SIGMA`` acts
+as in training instead); physics are nominal and sensors noise-free unless ``--randomize``
+(Table 2); latency, motor strength, a payload, observation noise and pushes are off unless asked
+for. Metric and option definitions: ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the
+JSON holds every metric, the table the main ones. A joystick run (docs/joystick.md) is driven by
+``--command VX,VY,WZ``, by ``--command-schedule course|FILE.json`` (tracking figures per segment,
+and a plot beside the JSON) or by hand with ``--viewer --teleop``.
 
 Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint or policy file (also an
 unknown extension, a file that is not ONNX, a model whose input size is not the env's), or bad
@@ -33,7 +33,7 @@ from quadjax import provenance
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy import joystick, tables
 from quadjax.deploy.load import LoadError, load
-from quadjax.deploy.perturb import PushConfig, parse_obs_noise
+from quadjax.deploy.perturb import NoisyPolicy, PushConfig, parse_obs_noise
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--obs-noise", type=parse_obs_noise, default=0.0, metavar="SIGMA",
                    help="Gaussian noise on every observation entry, or per field: "
                         "gyro=0.05,joint_vel=0.1 (field units)")  # fmt: skip
+    p.add_argument("--action-noise", type=float, default=0.0, metavar="SIGMA",
+                   help="act as in training: Gaussian noise of SIGMA on the action mean before "
+                        "the clip (seeded by --seed; 0: deterministic)")  # fmt: skip
     p.add_argument("--push-force", type=float, default=0.0, metavar="N",
                    help="push the base: N newtons, 0.2 s every 2.5 s from 2.5 s")  # fmt: skip
     p.add_argument("--push-direction", type=_direction, default=None, metavar="DIR",
@@ -165,8 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     latencies = args.sweep_latency or (args.latency_steps,)
     if (min(args.latency_steps, *latencies) < 0 or args.push_force < 0 or args.payload < 0
-            or args.motor_strength <= 0):  # fmt: skip
-        print("error: latencies, --push-force and --payload must be >= 0, --motor-strength > 0",
+            or args.motor_strength <= 0 or not args.action_noise >= 0):  # fmt: skip
+        print("error: latencies, --push-force, --payload and --action-noise must be >= 0, "
+              "--motor-strength > 0",
               file=sys.stderr)  # fmt: skip
         return 2
     if args.payload and (args.randomize or args.sweep):
@@ -257,6 +261,13 @@ def main(argv: list[str] | None = None) -> int:
             hook(i, k)
 
     policy = bundle.policy
+    if args.action_noise:
+        try:
+            policy = NoisyPolicy(policy, args.action_noise, args.seed)
+        except ValueError as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 2
+    settings["action_noise"] = args.action_noise
     options = None
     if args.payload:
         options = {"params": fixed_params(env.targets, payload_kg=args.payload)}

@@ -19,6 +19,7 @@ from quadjax import export as export_cli
 from quadjax.deploy import evaluate as ev
 from quadjax.deploy import tables
 from quadjax.deploy.numpy_policy import NumpyPolicy
+from quadjax.deploy.perturb import NoisyPolicy
 from quadjax.env.reward import INCH
 from quadjax.train import main as train_main
 
@@ -130,6 +131,27 @@ def test_summary_of_signed_drifts_and_their_magnitudes():
     assert s["cog_osc_in"] is None and s["cog_osc_in_fallen"] is None
 
 
+def test_noisy_policy_acts_as_in_training():
+    class Mean:  # a hand-made policy: the mean is the first 3 entries of the observation
+        def mean(self, obs):
+            return obs[..., :3]
+
+    obs = np.array([0.2, -1.5, 3.0, 9.0], np.float32)
+    np.testing.assert_array_equal(NoisyPolicy(Mean(), 0.0)(obs), np.float32([0.2, -1.0, 1.0]))
+    draws = np.array([NoisyPolicy(Mean(), 0.1, seed=s)(obs) for s in range(2000)])
+    assert draws.dtype == np.float32 and draws.min() >= -1.0 and draws.max() <= 1.0
+    np.testing.assert_allclose(draws[:, 0].mean(), 0.2, atol=0.01)
+    np.testing.assert_allclose(draws[:, 0].std(), 0.1, rtol=0.05)
+    # The noise goes on the unclipped mean: a mean far past the limit stays clipped.
+    assert np.all(draws[:, 2] == 1.0) and np.all(draws[:, 1] == -1.0)
+    one, two = NoisyPolicy(Mean(), 0.1, seed=3), NoisyPolicy(Mean(), 0.1, seed=3)
+    np.testing.assert_array_equal([one(obs) for _ in range(3)], [two(obs) for _ in range(3)])
+    with pytest.raises(ValueError, match="mean"):
+        NoisyPolicy(lambda obs: obs, 0.1)  # an ONNX runner has no mean
+    with pytest.raises(ValueError, match=">= 0"):
+        NoisyPolicy(Mean(), -0.1)
+
+
 def test_tables_fit_130_characters():
     for columns in (tables.EPISODE_COLUMNS, tables.SWEEP_COLUMNS):
         assert len(tables.header(columns)) <= 130
@@ -236,6 +258,7 @@ def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
         "latency": ["--latency-steps", "1"],
         "motors": ["--motor-strength", "0.7"],
         "noise": ["--obs-noise", "0.05"],
+        "action": ["--action-noise", "0.2"],
         "push": ["--push-force", "300", "--push-direction", "0"],
     }
     for name, flags in options.items():
@@ -243,7 +266,9 @@ def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
         assert code == 0, name
         assert result["episodes"][0]["reward_mean"] != nominal["episodes"][0]["reward_mean"], name
     assert result["settings"]["push"]["direction"] == "fixed"
-    assert "pushes 300 N (0 deg)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "pushes 300 N (0 deg)" in out and "action noise sigma 0.2" in out
+    assert result["settings"]["action_noise"] == 0.0 and nominal["settings"]["action_noise"] == 0.0
     code, _ = run_eval([*base, "--obs-noise", "elbow=0.1"], tmp_path, "bad.json")
     assert code == 2 and "unknown fields" in capsys.readouterr().err
 

@@ -1,7 +1,9 @@
-"""Perturbations of deployment beyond Table 2: pushes, motor strength and observation noise.
+"""Perturbations of deployment beyond Table 2: pushes, motor strength, observation noise, and the
+training policy's action noise.
 
-Each is one ``SpotGymEnv`` option (``push``, ``motor_strength``, ``obs_noise``); action latency
-lives in ``quadjax.deploy.action_delay``. Definitions and units: ``docs/deploy.md``.
+The first three are ``SpotGymEnv`` options (``push``, ``motor_strength``, ``obs_noise``); action
+latency lives in ``quadjax.deploy.action_delay``; ``NoisyPolicy`` wraps the policy. Definitions
+and units: ``docs/deploy.md``.
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import numpy as np
 
 from quadjax.env.randomize import scale_motors
 
-__all__ = ["ObsNoise", "PushConfig", "obs_noise_std", "parse_obs_noise", "scale_motors"]
+__all__ = ["NoisyPolicy", "ObsNoise", "PushConfig", "obs_noise_std", "parse_obs_noise",
+           "scale_motors"]  # fmt: skip
 
 PushDirection = Literal["alternate", "random", "fixed"]
 
@@ -112,3 +115,23 @@ def parse_obs_noise(text: str) -> ObsNoise:
         name, _, value = part.partition("=")
         out[name.strip()] = float(value)
     return out
+
+
+class NoisyPolicy:
+    """The policy as it acts in training: clip(mean + σ·ε, −1, 1), ε ~ N(0, 1) per joint and step
+    (``mean``: the policy's unclipped action mean; σ 0 is the deterministic policy). ``seed``
+    seeds the noise once, so one command gives the same episodes."""
+
+    def __init__(self, policy, sigma: float, seed: int = 0):
+        if not hasattr(policy, "mean"):
+            raise ValueError("action noise needs the policy's mean: give a checkpoint or an .npz "
+                             "(an .onnx graph ends in the clip)")  # fmt: skip
+        if not sigma >= 0:
+            raise ValueError(f"action noise sigma must be >= 0, got {sigma}")
+        self.policy, self.sigma = policy, float(sigma)
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        mean = self.policy.mean(obs)
+        noisy = mean + self.sigma * self.rng.standard_normal(mean.shape)
+        return np.clip(noisy, -1.0, 1.0).astype(np.float32)

@@ -79,8 +79,10 @@ def print_table(bundle: PolicyBundle, settings: dict[str, Any], episodes, summar
         trained = f" (iteration {bundle.iteration}, {bundle.env_steps:,} env steps)"
     physics = "Table 2 randomization" if settings["randomize"] else "nominal physics"
     print(f"{bundle.source}{trained}")
+    noise = settings.get("action_noise") or 0.0
+    acting = f"action noise sigma {noise:g}" if noise else "deterministic actions"
     print(f"plain MuJoCo, {physics}{conditions(settings)}, {settings['seconds']:g} s episodes, "
-          "deterministic actions")  # fmt: skip
+          f"{acting}")  # fmt: skip
     print(header(EPISODE_COLUMNS))
     for i, e in enumerate(episodes):
         print(row({"episode": i, **e}, EPISODE_COLUMNS))
