@@ -180,12 +180,14 @@ def cpu() -> RunConfig:
     """Sized for ``make train`` on a 2-core CPU: the paper's 1 M steps, with the walker options and
     the margins (``walker_env``, ``margin_env``, ``WALKER_STD``), in the ``gpu`` preset's shape at
     256 envs: 256 envs × 20 steps, 32 minibatches of 160, 4 epochs (128 gradient steps an
-    iteration), gradient clipping 1.0 (docs/gait.md "Small minibatches"). About as many
-    env-steps/s as the 64 × 64 geometry before it, whose whole ``make train`` took 17 min 25 s on
-    an idle fresh clone (docs/results/cpu_preset); several times slower on a loaded machine."""
+    iteration), gradient clipping 1.0 (docs/gait.md "Small minibatches"), and σ's upper bound
+    falling from 0.4 to 0.1 over the run (``std_max_final``; docs/gait.md "Exploration noise").
+    One seed ran 610–640 env-steps/s on an idle 2-core AMD EPYC (about 29 min for ``make
+    train``); the 64 × 64 geometry before it took 17 min 25 s on an idle Intel Xeon fresh clone
+    (docs/results/cpu_preset); several times slower on a loaded machine."""
     ppo = PPOConfig(num_envs=256, unroll_length=20, total_steps=1_000_000, num_epochs=4,
                     minibatch_size=160, max_grad_norm=1.0, iterations_per_call=5,
-                    **WALKER_STD)  # fmt: skip
+                    std_max_final=0.1, **WALKER_STD)  # fmt: skip
     return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
@@ -219,13 +221,14 @@ def joystick() -> RunConfig:
     velocity commands (``joystick_env``) for 1.66 M steps, without the margins (a CPU budget
     learns to follow commands without them, not with them; docs/joystick.md): motor strength 1,
     no payload, Table 2 ground friction, up to one step of latency, no headroom term; tracking
-    kernels σ = 0.5 and the progress term (weight 0.5)."""
+    kernels σ = 0.5 and the progress term (weight 0.5); σ's bound stays 0.4 (no ``std_max_final``:
+    its runs predate it)."""
     config = cpu()
     env = joystick_env(walker_env())
     command = dataclasses.replace(
         env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5
     )
-    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000, **CPU_64X64)
+    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000, std_max_final=0.0, **CPU_64X64)
     return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
 
 
