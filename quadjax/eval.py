@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     settings = {"episodes": args.episodes, "seconds": seconds, "seed": args.seed,
                 "randomize": args.randomize, "seed_index": args.seed_index,
-                "payload_kg": args.payload,
+                "payload_kg": args.payload, "action_noise": args.action_noise,
                 "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt, **robust,
                 "push": None if push is None else dataclasses.asdict(push)}  # fmt: skip
 
@@ -267,7 +267,6 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as err:
             print(f"error: {err}", file=sys.stderr)
             return 2
-    settings["action_noise"] = args.action_noise
     options = None
     if args.payload:
         options = {"params": fixed_params(env.targets, payload_kg=args.payload)}

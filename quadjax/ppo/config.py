@@ -72,7 +72,7 @@ class PPOConfig:
     """Upper bound of σ (0: unbounded σ = exp(log_std), the paper's plain Gaussian)."""
     std_max_final: float = 0.0
     """With ``std_max`` > 0: the upper bound at the run's last iteration; the bound falls linearly
-    from ``std_max`` to it over ``total_steps`` (σ = std_min + (bound − std_min) · sigmoid(θ)), so
+    from ``std_max`` at the first iteration to it (σ = std_min + (bound − std_min) · sigmoid(θ)), so
     the gait is learnt under the noise it is deployed without (0: the bound stays ``std_max``)."""
     normalize_observations: bool = True
     """Standardize observations with running mean / variance."""

@@ -220,16 +220,12 @@ def make_train(
             episodes=EpisodeStats(zeros, zeros, jnp.zeros(()), jnp.zeros(())),
         )
 
-    def progress(state: TrainState) -> jax.Array:
-        """The share of the run done before this iteration (moves σ's bound, ``std_max_final``)."""
-        return state.iteration / jnp.float32(max(config.num_iterations - 1, 1))
-
     # ROLLOUT -------------------------------------------------------------------------------
     # Optional env hook: draw each env's next episode start ahead (SpotEnv, reset_mode="cached").
     refresh_start = getattr(env, "refresh_start", None)
 
-    def rollout(state: TrainState, key: jax.Array) -> tuple[Any, Transition]:
-        policy = make_policy(networks, state.params, state.normalizer, progress=progress(state))
+    def rollout(state: TrainState, key: jax.Array, progress: jax.Array) -> tuple[Any, Transition]:
+        policy = make_policy(networks, state.params, state.normalizer, progress=progress)
         env_state = state.env_state
         if refresh_start is not None:
             env_state = jax.vmap(refresh_start)(env_state)
@@ -252,25 +248,28 @@ def make_train(
         return jax.lax.scan(env_step, env_state, jax.random.split(key, T))
 
     # UPDATE --------------------------------------------------------------------------------
-    def sgd_step(carry, batch: Minibatch, normalizer, share):
+    def sgd_step(carry, batch: Minibatch, normalizer, progress):
         params, opt_state = carry
         grad_fn = jax.value_and_grad(ppo_loss, has_aux=True)
-        (_, loss_metrics), grads = grad_fn(params, networks, normalizer, batch, config, share)
+        (_, loss_metrics), grads = grad_fn(params, networks, normalizer, batch, config, progress)
         updates, opt_state = optimizer.update(grads, opt_state, params)
         params = optax.apply_updates(params, updates)
         return (params, opt_state), (loss_metrics, global_norm(grads))
 
-    def epoch(carry, key, data: Minibatch, normalizer, share):
+    def epoch(carry, key, data: Minibatch, normalizer, progress):
         perm = jax.random.permutation(key, B * T)
         shuffled = jax.tree.map(lambda x: x[perm].reshape(M, -1, *x.shape[1:]), data)
         if shard_batch is not None:
             shuffled = shard_batch(shuffled, 1)
-        return jax.lax.scan(lambda c, mb: sgd_step(c, mb, normalizer, share), carry, shuffled)
+        return jax.lax.scan(lambda c, mb: sgd_step(c, mb, normalizer, progress), carry, shuffled)
 
     # ITERATION -----------------------------------------------------------------------------
     def iterate_one(state: TrainState) -> tuple[TrainState, dict[str, jax.Array]]:
         key, rollout_key, epoch_key = jax.random.split(state.key, 3)
-        env_state, traj = rollout(state, rollout_key)
+        # The share of the run done before this iteration (moves σ's bound, ``std_max_final``);
+        # the rollout, the loss and the logged σ use the same one.
+        progress = state.iteration / jnp.float32(max(config.num_iterations - 1, 1))
+        env_state, traj = rollout(state, rollout_key, progress)
 
         norm = state.normalizer
         values = networks.value(state.params, obs_norm.normalize(norm, traj.obs))
@@ -289,7 +288,7 @@ def make_train(
             target=flat(targets),
         )
         (params, opt_state), (loss_metrics, grad_norms) = jax.lax.scan(
-            lambda c, k: epoch(c, k, data, norm, progress(state)),
+            lambda c, k: epoch(c, k, data, norm, progress),
             (state.params, state.opt_state),
             jax.random.split(epoch_key, K),
         )
@@ -309,6 +308,7 @@ def make_train(
             episodes=episodes,
         )
         losses = jax.tree.map(jnp.mean, loss_metrics)
+        log_std = networks.log_std(params, progress)
         metrics = {
             "reward_mean": traj.reward.mean(),
             "episode_return": episodes.last_return,
@@ -325,8 +325,8 @@ def make_train(
             "explained_var": explained_variance(values, targets),
             "grad_norm": grad_norms.mean(),
             "learning_rate": schedule(state.iteration * K * M),
-            "action_std": jnp.exp(networks.log_std(params, progress(state))).mean(),
-            "log_std": networks.log_std(params, progress(state)).mean(),
+            "action_std": jnp.exp(log_std).mean(),
+            "log_std": log_std.mean(),
             "action_clip_frac": (jnp.abs(traj.raw_action) > 1.0).mean(),
             "finite": (all_finite(losses) & all_finite(params)).astype(jnp.float32),
         }
