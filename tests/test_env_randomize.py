@@ -202,6 +202,29 @@ def test_margin_draws_are_uniform_in_their_ranges(setup):
     assert high > low
 
 
+def test_margin_share_gives_the_rest_the_nominal_robot(setup):
+    _, _, targets = setup
+    keys = jax.random.split(jax.random.PRNGKey(3), 4000)
+    draw = jax.vmap(lambda k, c: randomize.draw(k, c, targets), in_axes=(0, None))
+    full = draw(keys, MARGINS)
+    p = draw(keys, dataclasses.replace(MARGINS, margin_share=0.3))
+    s, payload = np.asarray(p.motor_strength), np.asarray(p.payload)
+    nominal = s == 1.0
+    # One draw decides both: a nominal episode has strength 1 and no payload at all.
+    assert nominal.mean() == pytest.approx(0.7, abs=0.03)
+    assert np.all(payload[nominal] == 0.0) and np.all(payload[~nominal, 0] >= 2.0)
+    # The others keep the full run's draws, and the Table 2 draws are untouched.
+    np.testing.assert_array_equal(s[~nominal], np.asarray(full.motor_strength)[~nominal])
+    np.testing.assert_array_equal(np.asarray(p.link_mass_scale), np.asarray(full.link_mass_scale))
+    # The nominal episodes' COM target is the unloaded robot's.
+    bare = draw(keys, dataclasses.replace(MARGINS, payload_mass_range=(0.0, 0.0)))
+    np.testing.assert_allclose(
+        np.asarray(p.com_height)[nominal], np.asarray(bare.com_height)[nominal], atol=1e-6
+    )
+    with pytest.raises(ValueError, match="margin_share"):
+        dataclasses.replace(MARGINS, margin_share=1.5)
+
+
 def test_motor_strength_scales_gains_and_limits_in_mjx_as_in_mujoco(setup):
     model, index, targets = setup
     params = randomize.nominal_params(targets).replace(motor_strength=jnp.asarray(0.75))

@@ -132,6 +132,10 @@ class RandomizeConfig:
     added to the base's mass, COM and inertia. (0, 0): off."""
     payload_com_offset: float = 0.0
     """The payload's centre ~ the base COM + U[−d, d]³ m per episode (with a payload drawn)."""
+    margin_share: float = 1.0
+    """Share of the episodes that draw the motor strength and the payload above; the others get
+    the nominal robot (strength 1, no payload), so the deployed robot is not at the edge of what
+    training saw (docs/gait.md "The nominal robot in training"). 1: every episode."""
 
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
@@ -145,6 +149,8 @@ class RandomizeConfig:
             raise ValueError(f"payload_mass_range must satisfy 0 <= low <= high, got {low, high}")
         if self.payload_com_offset < 0:
             raise ValueError("payload_com_offset must be >= 0")
+        if not 0 <= self.margin_share <= 1:
+            raise ValueError(f"margin_share must lie in [0, 1], got {self.margin_share}")
         if not 0 <= self.joint_friction_range < 1:
             raise ValueError("joint_friction_range must lie in [0, 1)")
         if not 0 <= self.link_mass_clip < 1 or self.link_mass_std < 0:
@@ -164,7 +170,7 @@ class RandomizeConfig:
         """This config with the margins beyond Table 2 off (the evaluation's ``--randomize``)."""
         return dataclasses.replace(
             self, motor_strength_range=(1.0, 1.0), payload_mass_range=(0.0, 0.0),
-            payload_com_offset=0.0,
+            payload_com_offset=0.0, margin_share=1.0,
         )  # fmt: skip
 
 

@@ -176,6 +176,11 @@ def draw(key: jax.Array, config: RandomizeConfig, targets: DomainTargets) -> Dom
             jax.random.uniform(key_payload, (1,), minval=low, maxval=high),
             jax.random.uniform(key_offset, (3,), minval=-d, maxval=d),
         ])  # fmt: skip
+    if config.margin_share < 1 and (motor is not None or payload is not None):
+        # One draw for both: an episode gets the margins or the nominal robot (strength 1, 0 kg).
+        on = jax.random.uniform(jax.random.fold_in(key, 2), ()) < config.margin_share
+        motor = None if motor is None else jnp.where(on, motor, 1.0)
+        payload = None if payload is None else jnp.where(on, payload, 0.0)
     return DomainParams(
         joint_friction_scale=friction,
         link_mass_scale=mass,
