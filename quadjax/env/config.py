@@ -134,8 +134,8 @@ class RandomizeConfig:
     """The payload's centre ~ the base COM + U[−d, d]³ m per episode (with a payload drawn)."""
     margin_share: float = 1.0
     """Share of the episodes that draw the motor strength and the payload above; the others get
-    the nominal robot (strength 1, no payload), so the deployed robot is not at the edge of what
-    training saw (docs/gait.md "The nominal robot in training"). 1: every episode."""
+    the nominal robot (strength 1, no payload), so that it is not at the edge of what training
+    sees (docs/gait.md "The nominal robot is at the edge of what training saw"). 1: all."""
 
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
