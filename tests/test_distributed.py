@@ -218,3 +218,11 @@ def test_a_killed_process_stops_the_other_with_one_line(two, scenario, victim, r
     assert errors[0].startswith(f"error: process {survivor} of 2 stops: ")
     assert errors[0].endswith("start every process again with --resume")
     assert "Check failure" not in err and "client.h" not in err, err[-3000:]
+
+
+@pytest.mark.timeout(1500)
+def test_every_process_builds_the_spot_env_on_its_own_device(two):
+    result = two[0]["spot_env"]
+    _ok(result)
+    lines = [json.loads(line) for line in result["last_line"]]
+    assert lines == [{"process": i, "finite": True, "own_device": True} for i in range(2)]

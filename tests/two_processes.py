@@ -13,6 +13,9 @@ took to exit.
 - ``kill_coordinator``: two processes that only start (``quadjax.hosts.initialize``) and wait;
   process 0 is killed, and process 1 must stop. (Training there would compile the iteration a
   third time for nothing: it is the start-up and the loss that are tested.)
+- ``spot_env``: two processes that start, build the Spot env (MJX's model and data on the
+  process's own device: ``jax.devices()[0]`` is process 0's) and reset one env, each printing
+  one JSON line. (The toy env above has no MJX model; a Spot training here would cost minutes.)
 
 The trainers compile their programs afresh (``quadjax.hosts`` turns the persistent compilation
 cache off in a run of several CPU processes), which is most of this run's time.
@@ -55,6 +58,21 @@ def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+SPOT = """
+import json, sys
+from quadjax import hosts
+hosts.initialize(hosts.Launch(sys.argv[1], 2, int(sys.argv[2]), int(sys.argv[3])), sys.argv[4])
+import jax, numpy as np
+from quadjax.env.spot import SpotEnv
+env = SpotEnv()
+state = jax.jit(env.reset)(jax.random.PRNGKey(int(sys.argv[2])))
+mine = set(jax.local_devices())
+arrays = (env.model.body_mass, state.data.qpos, state.obs)
+print(json.dumps({"process": jax.process_index(), "finite": bool(np.isfinite(state.obs).all()),
+                  "own_device": all(a.devices() <= mine for a in arrays)}))
+"""
 
 
 def _die_with_parent() -> None:
@@ -119,6 +137,15 @@ def kill_when(procs: list[subprocess.Popen], victim: int, ready, deadline_s: flo
             "exit_after_s": time.monotonic() - killed_at if gone else None}  # fmt: skip
 
 
+def spot_pair(directory: Path) -> dict:
+    """The ``spot_env`` scenario: both processes build the Spot env and reset it."""
+    address, env = f"127.0.0.1:{free_port()}", dict(os.environ)
+    procs = [start([sys.executable, "-c", SPOT, address, str(i), str(HEARTBEAT_S),
+                    str(directory / "spot")], env, directory / f"spot_env-{i}.err")
+             for i in range(2)]  # fmt: skip
+    return finish(procs, directory, "spot_env", 300)
+
+
 def main(directory: Path) -> None:
     run_dir, out, t0 = directory / "run", {}, time.monotonic()
     procs = train_pair(directory, "first", ["--total-steps", str(4000 * PER_ITER),
@@ -139,6 +166,7 @@ def main(directory: Path) -> None:
                    directory / f"kill_coordinator-{i}.err") for i in range(2)]  # fmt: skip
     kill = kill_when(procs, 0, lambda: all(p.exists() for p in ready))
     out["kill_coordinator"] = {**finish(procs, directory, "kill_coordinator", 30), **kill}
+    out["spot_env"] = spot_pair(directory)
     out["wall_s"] = round(time.monotonic() - t0, 1)
     json.dump(out, sys.stdout)
 

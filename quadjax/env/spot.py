@@ -111,7 +111,10 @@ class SpotEnv:
         self.mj_model = mj_model
         self.index = spot_model.SpotIndex.from_model(mj_model)
         self.targets = randomize.DomainTargets.from_model(mj_model, self.index)
-        self.model = mjx.put_model(mj_model)
+        # This process's own device: in a run of several processes jax.devices()[0], MJX's
+        # default, belongs to process 0 and cannot hold this process's arrays.
+        device = jax.local_devices()[0]
+        self.model = mjx.put_model(mj_model, device=device)
 
         idx = self.index
         self._home_qpos = jnp.asarray(idx.home_qpos, jnp.float32)
@@ -119,7 +122,8 @@ class SpotEnv:
         self._joint_low = jnp.asarray(idx.joint_ranges[:, 0], jnp.float32)
         self._joint_high = jnp.asarray(idx.joint_ranges[:, 1], jnp.float32)
         self._torque_limits = jnp.asarray(idx.torque_limits, jnp.float32)
-        self._data0 = mjx.make_data(self.model).replace(qpos=self._home_qpos, ctrl=self._home_ctrl)
+        data0 = mjx.make_data(self.model, device=device)
+        self._data0 = data0.replace(qpos=self._home_qpos, ctrl=self._home_ctrl)
 
     # ---------------------------------------------------------------- pieces (pure, unbatched)
 
