@@ -64,6 +64,18 @@ def test_velocity_orientation_action_rate_and_termination_terms():
     assert float(r) == pytest.approx(sum(float(v) for v in m.values()), rel=1e-6)
 
 
+def test_lateral_speed_is_linear_in_either_direction():
+    for vy in (0.05, -0.2, 0.5):
+        r, m = _shaping(vel=(1.0, vy, 0.0), lateral_speed_weight=0.5)
+        assert set(m) == {"reward/lateral_speed"}
+        assert float(r) == pytest.approx(-0.5 * abs(vy), rel=1e-5)
+    # Near 0 it costs more than the squared term of the same weight: 0.1 against 0.01 at 0.1 m/s.
+    linear, _ = _shaping(vel=(0.0, 0.1, 0.0), lateral_speed_weight=1.0)
+    squared, _ = _shaping(vel=(0.0, 0.1, 0.0), lateral_velocity_weight=1.0)
+    assert float(linear) == pytest.approx(-0.1, rel=1e-5)
+    assert float(squared) == pytest.approx(-0.01, rel=1e-4)
+
+
 def test_torque_headroom_term_by_hand():
     limits = np.tile([45.0, 45.0, 115.0], 4)
     torque = 0.5 * limits  # everything within 80 %: free

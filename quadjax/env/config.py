@@ -48,6 +48,10 @@ class RewardConfig:
     base about world z from the x axis, the direction it faces at reset)."""
     lateral_velocity_weight: float = 0.0
     """Penalty weight on the squared world-y base velocity, (m/s)²."""
+    lateral_speed_weight: float = 0.0
+    """Penalty weight on |world-y base velocity|, m/s: linear, so a slow sideways creep costs
+    as much per m/s as a fast one (the squared term is flat near 0; docs/gait.md "The nominal
+    robot is at the edge of what training saw": a crab gait at 0.2 m/s)."""
     vertical_velocity_weight: float = 0.0
     """Penalty weight on the squared vertical base velocity, (m/s)² (bouncing)."""
     orientation_weight: float = 0.0
@@ -97,6 +101,7 @@ class RewardConfig:
 SHAPING_WEIGHTS: dict[str, str] = {
     "heading_weight": "heading",
     "lateral_velocity_weight": "lateral_velocity",
+    "lateral_speed_weight": "lateral_speed",
     "vertical_velocity_weight": "vertical_velocity",
     "orientation_weight": "orientation",
     "action_rate_weight": "action_rate",

@@ -8,9 +8,9 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
 τ_t:    joint-torque term over the 12 actuator forces: Σ|τ| / Σ τ_max (default) or Σ|τ| in N·m.
 
 Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
-``paper`` preset): heading error, lateral and vertical base velocity, roll/pitch, action rate and a
-termination penalty, a torque-headroom penalty (``torque_headroom_term``), and a target speed for
-the velocity term (``velocity_target``).
+``paper`` preset): heading error, lateral (squared or absolute) and vertical base velocity,
+roll/pitch, action rate and a termination penalty, a torque-headroom penalty
+(``torque_headroom_term``), and a target speed for the velocity term (``velocity_target``).
 
 Every function takes plain arrays (numpy or JAX, unbatched or with leading batch axes), so the MJX
 env and the plain-MuJoCo evaluation compute the same numbers with the same code.
@@ -186,6 +186,7 @@ def shaping_terms(
         **extra,
         "heading": 1.0 - jnp.cos(yaw(base_quat)),
         "lateral_velocity": jnp.square(v[..., 1]),
+        "lateral_speed": jnp.abs(v[..., 1]),
         "vertical_velocity": jnp.square(v[..., 2]),
         "orientation": jnp.sum(jnp.square(gravity[..., :2]), axis=-1),
         "action_rate": jnp.sum(jnp.square(jnp.asarray(action) - last_action), axis=-1),
