@@ -52,14 +52,6 @@ hosts.initialize(hosts.Launch(sys.argv[1], 2, int(sys.argv[2]), int(sys.argv[3])
 pathlib.Path(sys.argv[5]).touch()
 time.sleep(600)
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 SPOT = """
 import json, sys
 from quadjax import hosts
@@ -73,6 +65,12 @@ arrays = (env.model.body_mass, state.data.qpos, state.obs)
 print(json.dumps({"process": jax.process_index(), "finite": bool(np.isfinite(state.obs).all()),
                   "own_device": all(a.devices() <= mine for a in arrays)}))
 """
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 def _die_with_parent() -> None:
@@ -137,13 +135,15 @@ def kill_when(procs: list[subprocess.Popen], victim: int, ready, deadline_s: flo
             "exit_after_s": time.monotonic() - killed_at if gone else None}  # fmt: skip
 
 
-def spot_pair(directory: Path) -> dict:
-    """The ``spot_env`` scenario: both processes build the Spot env and reset it."""
+def script_pair(
+    directory: Path, name: str, script: str, extra: tuple[list[str], list[str]] = ([], [])
+) -> list[subprocess.Popen]:
+    """Processes 0 and 1 of ``python -c SCRIPT ADDRESS I HEARTBEAT_S DIR/NAME [extra[I]]`` (the
+    scripts above: they start ``quadjax.hosts`` with these arguments)."""
     address, env = f"127.0.0.1:{free_port()}", dict(os.environ)
-    procs = [start([sys.executable, "-c", SPOT, address, str(i), str(HEARTBEAT_S),
-                    str(directory / "spot")], env, directory / f"spot_env-{i}.err")
-             for i in range(2)]  # fmt: skip
-    return finish(procs, directory, "spot_env", 300)
+    return [start([sys.executable, "-c", script, address, str(i), str(HEARTBEAT_S),
+                   str(directory / name), *extra[i]], env, directory / f"{name}-{i}.err")
+            for i in range(2)]  # fmt: skip
 
 
 def main(directory: Path) -> None:
@@ -159,14 +159,12 @@ def main(directory: Path) -> None:
                                              "--total-steps", str(ITERATIONS * PER_ITER)],
                        ([], []))  # fmt: skip
     out["resume"] = finish(procs, directory, "resume", 600)
-    address, env = f"127.0.0.1:{free_port()}", dict(os.environ)
     ready = [directory / f"started-{i}" for i in range(2)]
-    procs = [start([sys.executable, "-c", WAITER, address, str(i), str(HEARTBEAT_S),
-                    str(directory / "waiters"), str(ready[i])], env,
-                   directory / f"kill_coordinator-{i}.err") for i in range(2)]  # fmt: skip
+    procs = script_pair(directory, "kill_coordinator", WAITER, ([str(ready[0])], [str(ready[1])]))
     kill = kill_when(procs, 0, lambda: all(p.exists() for p in ready))
     out["kill_coordinator"] = {**finish(procs, directory, "kill_coordinator", 30), **kill}
-    out["spot_env"] = spot_pair(directory)
+    procs = script_pair(directory, "spot_env", SPOT)
+    out["spot_env"] = finish(procs, directory, "spot_env", 300)
     out["wall_s"] = round(time.monotonic() - t0, 1)
     json.dump(out, sys.stdout)
 
