@@ -106,10 +106,29 @@ def test_standing_is_the_base_speed_only_while_told_to_stand():
     assert float(off["reward/tracking_standing"]) == 0.0  # off by default
 
 
+def test_pose_is_the_distance_from_home_only_while_told_to_stand():
+    zero, moving = jnp.zeros(3), jnp.asarray([0.5, 0.0, 0.0])
+    offset = jnp.asarray([0.1, -0.2] + [0.0] * 10)  # two joints off the home pose
+    assert float(command.pose(zero, offset)) == pytest.approx(0.3, rel=1e-5)  # L1, sign-blind
+    assert float(command.pose(zero, jnp.zeros(12))) == 0.0  # on the home pose
+    assert float(command.pose(moving, offset)) == 0.0  # walking may leave it
+    assert float(command.pose(zero, None)) == 0.0  # no joints given: the term is 0
+    batch = command.pose(jnp.stack([zero, moving, zero]), jnp.ones((3, 12)))
+    np.testing.assert_allclose(batch, [12.0, 0.0, 12.0], rtol=1e-6)
+    weighted = CommandConfig(enabled=True, pose_weight=0.5)
+    still = (jnp.zeros(2), jnp.asarray(0.0))  # standing still: the other terms are 1, 0.5, 0, 0
+    total, metrics = command.tracking_reward(zero, *still, weighted, joint_offset=offset)
+    assert float(metrics["reward/tracking_pose"]) == pytest.approx(-0.5 * 0.3, rel=1e-5)
+    assert float(total) == pytest.approx(1.0 + 0.5 - 0.15, rel=1e-5)
+    _, off = command.tracking_reward(zero, *still, CONFIG, joint_offset=offset)
+    assert float(off["reward/tracking_pose"]) == 0.0  # off by default
+
+
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
                 {"linear_sigma": 0.0}, {"angular_weight": -1.0},
-                {"progress_weight": -0.1}, {"standing_weight": -1.0}):  # fmt: skip
+                {"progress_weight": -0.1}, {"standing_weight": -1.0},
+                {"pose_weight": -0.5}):  # fmt: skip
         with pytest.raises(ValueError, match="command"):
             CommandConfig(**bad)
     with pytest.raises(ValueError, match="reset_mode"):

@@ -21,7 +21,7 @@ def env():
                           torque_headroom_weight=0.5)  # fmt: skip
     margins = RandomizeConfig(motor_strength_range=(0.5, 0.6), payload_mass_range=(10.0, 12.0),
                               payload_com_offset=0.02)  # fmt: skip
-    commands = CommandConfig(enabled=True, resample_s=0.04, zero_share=0.0)
+    commands = CommandConfig(enabled=True, resample_s=0.04, zero_share=0.0, pose_weight=1.0)
     config = EnvConfig(obs_extras=EXTRAS, action_latency_max=1, push_velocity=0.5,
                        push_interval_s=0.02, reward=reward, randomize=margins,
                        command=commands)  # fmt: skip
@@ -91,6 +91,7 @@ def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
     shaping += m["reward/torque_headroom"]
     tracking = m["reward/tracking_lin_vel"] + m["reward/tracking_ang_vel"]
     tracking += m["reward/tracking_progress"] + m["reward/tracking_standing"]  # weights 0 here
+    tracking += m["reward/tracking_pose"]  # 0: the command is not zero
     assert 0 < tracking <= 1.5
     assert float(s1.reward) == pytest.approx(paper + shaping + tracking, rel=1e-5, abs=1e-6)
 
@@ -137,6 +138,17 @@ def test_commands_are_observed_resampled_and_redrawn_at_reset(env, step, start):
     np.testing.assert_array_equal(again.obs[-3:], again.command)
     for name in ("tracking_lin_vel_error", "tracking_ang_vel_error"):
         assert name in s1.metrics and float(s1.metrics[name]) >= 0
+
+
+def test_the_pose_term_pays_the_legs_off_home_while_told_to_stand(env, step, start):
+    told_to_stand = env.set_command(start, jnp.zeros(3))
+    s1 = step(told_to_stand, jnp.full(12, 0.5))  # the legs move off the home pose
+    joints = env.index.qpos_adr
+    off = np.abs(np.asarray(s1.data.qpos)[joints] - np.asarray(env.index.home_qpos)[joints]).sum()
+    assert off > 0.01
+    assert float(s1.metrics["reward/tracking_pose"]) == pytest.approx(-off, rel=1e-4)
+    walking = step(start, jnp.full(12, 0.5))  # a non-zero command: nothing to pay
+    assert float(walking.metrics["reward/tracking_pose"]) == 0.0
 
 
 def test_set_command_reaches_the_observation_in_both_adapters(env, start):

@@ -9,6 +9,7 @@ heading frame (world frame turned by the base's yaw, so level), ω_z the yaw rat
     tracking_ang_vel = exp(−(ω_cmd − ω_z)² / σ_ang)
     tracking_progress = min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn ω_cmd, |ω_cmd|)   (weight 0: off)
     tracking_standing = [c = 0] · (‖v_xy‖ + |ω_z|)          (a penalty, weight −w; 0: off)
+    tracking_pose = [c = 0] · Σ_j |q_j − q_home,j|           (a penalty, weight −w; 0: off)
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ TERMS: tuple[str, ...] = (
     "tracking_ang_vel",
     "tracking_progress",
     "tracking_standing",
+    "tracking_pose",
 )
 """Tracking term names (logged as ``reward/<term>``, weighted)."""
 ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")
@@ -78,11 +80,17 @@ def heading_velocity(
 
 
 def tracking_terms(
-    command: Array, velocity_xy: Array, yaw_rate: Array, config: CommandConfig
+    command: Array,
+    velocity_xy: Array,
+    yaw_rate: Array,
+    config: CommandConfig,
+    joint_offset: Array | None = None,
 ) -> dict[str, jax.Array]:
-    """The unweighted tracking terms in (0, 1] and their errors (``TERMS`` + ``ERROR_METRICS``).
+    """The unweighted tracking terms and their errors (``TERMS`` + ``ERROR_METRICS``).
 
-    ``command`` [..., 3]; ``velocity_xy`` [..., 2] heading frame, m/s; ``yaw_rate`` [...] rad/s.
+    ``command`` [..., 3]; ``velocity_xy`` [..., 2] heading frame, m/s; ``yaw_rate`` [...] rad/s;
+    ``joint_offset`` [..., J] the joint angles minus the home pose's, rad (None: the pose term
+    is 0).
     """
     command, velocity_xy, yaw_rate = (jnp.asarray(a) for a in (command, velocity_xy, yaw_rate))
     lin_err2 = jnp.sum(jnp.square(command[..., :2] - velocity_xy), axis=-1)
@@ -92,6 +100,7 @@ def tracking_terms(
         "tracking_ang_vel": jnp.exp(-jnp.square(ang_err) / config.angular_sigma),
         "tracking_progress": progress(command, velocity_xy, yaw_rate),
         "tracking_standing": standing(command, velocity_xy, yaw_rate),
+        "tracking_pose": pose(command, joint_offset),
         "tracking_lin_vel_error": jnp.sqrt(lin_err2),
         "tracking_ang_vel_error": jnp.abs(ang_err),
     }
@@ -118,12 +127,27 @@ def standing(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
     return jnp.where(still, speed, 0.0)
 
 
+def pose(command: Array, joint_offset: Array | None) -> jax.Array:
+    """[...] Σ_j |q_j − q_home,j| (rad) where the command is zero, else 0: how far the legs are
+    from the home pose while the robot is told to stand, so that it stands on it instead of
+    stepping in place (0 everywhere when ``joint_offset`` is None)."""
+    command = jnp.asarray(command)
+    still = jnp.all(command == 0.0, axis=-1)
+    if joint_offset is None:
+        return jnp.zeros(still.shape, jnp.float32)
+    return jnp.where(still, jnp.sum(jnp.abs(jnp.asarray(joint_offset)), axis=-1), 0.0)
+
+
 def tracking_reward(
-    command: Array, velocity_xy: Array, yaw_rate: Array, config: CommandConfig
+    command: Array,
+    velocity_xy: Array,
+    yaw_rate: Array,
+    config: CommandConfig,
+    joint_offset: Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Σ weight · term over ``TERMS`` and the metrics: ``reward/<term>`` (weighted) and the
     unweighted ``ERROR_METRICS``. Arguments as ``tracking_terms``."""
-    terms = tracking_terms(command, velocity_xy, yaw_rate, config)
+    terms = tracking_terms(command, velocity_xy, yaw_rate, config, joint_offset)
     total, contributions = reward.combine({name: terms[name] for name in TERMS}, config.weights)
     metrics = {f"reward/{name}": value for name, value in contributions.items()}
     metrics.update({name: terms[name] for name in ERROR_METRICS})

@@ -390,9 +390,11 @@ class SpotEnv:
             velocity_xy, yaw_rate = command_lib.heading_velocity(
                 base_quat, qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
             )
+            joints = idx.qpos_adr
             tracking, tracking_metrics = command_lib.tracking_reward(
-                state.command, velocity_xy, yaw_rate, cfg.command
-            )
+                state.command, velocity_xy, yaw_rate, cfg.command,
+                joint_offset=snap.qpos[joints] - self._home_qpos[joints],
+            )  # fmt: skip
             rew = rew + tracking
             metrics = {**metrics, **tracking_metrics}
             every = cfg.command_resample_steps
