@@ -212,11 +212,9 @@ class SpotGymEnv(gymnasium.Env):
             velocity_xy, yaw_rate = command_lib.heading_velocity(
                 qpos[root + 3 : root + 7], qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
             )
-            joints = idx.qpos_adr
             tracking, more = command_lib.tracking_reward(
-                command, velocity_xy, yaw_rate, self.config.command,
-                joint_offset=qpos[joints] - jnp.asarray(idx.home_qpos, jnp.float32)[joints],
-            )  # fmt: skip
+                command, velocity_xy, yaw_rate, self.config.command, self.sim.joint_offset(qpos)
+            )
             rew = rew + tracking
             metrics = {**metrics, **more, "yaw_rate": yaw_rate}
             metrics.update(velocity_heading_x=velocity_xy[0], velocity_heading_y=velocity_xy[1])

@@ -117,12 +117,16 @@ def progress(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
     return jnp.minimum(along, speed) + jnp.minimum(turn, jnp.abs(command[..., 2]))
 
 
+def told_to_stand(command: Array) -> jax.Array:
+    """[...] bool: the command [..., 3] is zero (the steps the standing terms pay on)."""
+    return jnp.all(jnp.asarray(command) == 0.0, axis=-1)
+
+
 def standing(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
     """[...] ‖v_xy‖ + |ω_z| (m/s plus rad/s) where the command is zero, else 0: the base's speed
     while it is told to stand. Linear, so the slow drift the tracking kernels barely see (0.06 m/s
     costs exp(−0.06²/σ) ≈ 0.99 of the term) is paid for. Arguments as ``tracking_terms``."""
-    command = jnp.asarray(command)
-    still = jnp.all(command == 0.0, axis=-1)
+    still = told_to_stand(command)
     speed = jnp.linalg.norm(jnp.asarray(velocity_xy), axis=-1) + jnp.abs(jnp.asarray(yaw_rate))
     return jnp.where(still, speed, 0.0)
 
@@ -131,8 +135,7 @@ def pose(command: Array, joint_offset: Array | None) -> jax.Array:
     """[...] Σ_j |q_j − q_home,j| (rad) where the command is zero, else 0: how far the legs are
     from the home pose while the robot is told to stand, so that it stands on it instead of
     stepping in place (0 everywhere when ``joint_offset`` is None)."""
-    command = jnp.asarray(command)
-    still = jnp.all(command == 0.0, axis=-1)
+    still = told_to_stand(command)
     if joint_offset is None:
         return jnp.zeros(still.shape, jnp.float32)
     return jnp.where(still, jnp.sum(jnp.abs(jnp.asarray(joint_offset)), axis=-1), 0.0)

@@ -185,6 +185,11 @@ class SpotEnv:
             next_obs=state.next_obs.at[..., tail].set(command),
         )
 
+    def joint_offset(self, qpos: jax.Array) -> jax.Array:
+        """[12] the leg joint angles of ``qpos`` minus the home pose's, rad (the pose term's)."""
+        joints = self.index.qpos_adr
+        return qpos[joints] - self._home_qpos[joints]
+
     def _with_extras(
         self, base: jax.Array, sensordata: jax.Array, last_action: jax.Array
     ) -> jax.Array:
@@ -390,11 +395,9 @@ class SpotEnv:
             velocity_xy, yaw_rate = command_lib.heading_velocity(
                 base_quat, qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
             )
-            joints = idx.qpos_adr
             tracking, tracking_metrics = command_lib.tracking_reward(
-                state.command, velocity_xy, yaw_rate, cfg.command,
-                joint_offset=snap.qpos[joints] - self._home_qpos[joints],
-            )  # fmt: skip
+                state.command, velocity_xy, yaw_rate, cfg.command, self.joint_offset(snap.qpos)
+            )
             rew = rew + tracking
             metrics = {**metrics, **tracking_metrics}
             every = cfg.command_resample_steps
