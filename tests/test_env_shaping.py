@@ -50,6 +50,24 @@ def test_heading_penalty_has_the_right_sign_and_size():
     assert set(m1) == {"reward/heading"}
 
 
+def test_heading_angle_is_linear_in_yaw_either_way():
+    for angle in (0.05, -0.3, 2.5):
+        r, m = _shaping(quat=_quat_yaw(angle), heading_angle_weight=0.5)
+        assert set(m) == {"reward/heading_angle"}
+        assert float(r) == pytest.approx(-0.5 * abs(angle), rel=1e-5)
+    straight, _ = _shaping(heading_angle_weight=1.0)
+    assert float(straight) == pytest.approx(0.0, abs=1e-7)
+    # 3° off course: 0.052 a step, where 1 − cos costs 0.0014 at the same weight.
+    small = math.radians(3.0)
+    linear, _ = _shaping(quat=_quat_yaw(small), heading_angle_weight=1.0)
+    cosine, _ = _shaping(quat=_quat_yaw(small), heading_weight=1.0)
+    assert float(linear) == pytest.approx(-small, rel=1e-4)
+    assert float(cosine) == pytest.approx(-(1 - math.cos(small)), rel=1e-3)
+    # Roll alone is no heading error.
+    rolled, _ = _shaping(quat=_quat_roll(0.4), heading_angle_weight=1.0)
+    assert float(rolled) == pytest.approx(0.0, abs=1e-6)
+
+
 def test_velocity_orientation_action_rate_and_termination_terms():
     r, m = _shaping(
         quat=_quat_roll(0.3), vel=(1.0, 0.2, -0.1), action=np.full(12, 0.5), term=1.0,

@@ -46,6 +46,10 @@ class RewardConfig:
     heading_weight: float = 0.0
     """Penalty weight on the heading error 1 − cos(yaw) ∈ [0, 2] (≈ yaw²/2 when small; yaw of the
     base about world z from the x axis, the direction it faces at reset)."""
+    heading_angle_weight: float = 0.0
+    """Penalty weight on |yaw|, rad: linear, so a steady 3° off course costs 0.05 a step per unit
+    weight where 1 − cos(yaw) costs 0.001 (docs/gait.md "Heading": the lateral drift left over
+    by the linear lateral term is a small constant yaw)."""
     lateral_velocity_weight: float = 0.0
     """Penalty weight on the squared world-y base velocity, (m/s)²."""
     lateral_speed_weight: float = 0.0
@@ -100,6 +104,7 @@ class RewardConfig:
 
 SHAPING_WEIGHTS: dict[str, str] = {
     "heading_weight": "heading",
+    "heading_angle_weight": "heading_angle",
     "lateral_velocity_weight": "lateral_velocity",
     "lateral_speed_weight": "lateral_speed",
     "vertical_velocity_weight": "vertical_velocity",

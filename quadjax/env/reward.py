@@ -8,7 +8,7 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
 τ_t:    joint-torque term over the 12 actuator forces: Σ|τ| / Σ τ_max (default) or Σ|τ| in N·m.
 
 Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
-``paper`` preset): heading error, lateral (squared or absolute) and vertical base velocity,
+``paper`` preset): heading error (1 − cos yaw or |yaw|), lateral (squared or absolute) and vertical base velocity,
 roll/pitch, action rate and a termination penalty, a torque-headroom penalty
 (``torque_headroom_term``), and a target speed for the velocity term (``velocity_target``).
 
@@ -185,6 +185,7 @@ def shaping_terms(
     return {
         **extra,
         "heading": 1.0 - jnp.cos(yaw(base_quat)),
+        "heading_angle": jnp.abs(yaw(base_quat)),
         "lateral_velocity": jnp.square(v[..., 1]),
         "lateral_speed": jnp.abs(v[..., 1]),
         "vertical_velocity": jnp.square(v[..., 2]),
