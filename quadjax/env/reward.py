@@ -8,8 +8,8 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
 τ_t:    joint-torque term over the 12 actuator forces: Σ|τ| / Σ τ_max (default) or Σ|τ| in N·m.
 
 Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
-``paper`` preset): heading error (1 − cos yaw or |yaw|), lateral (squared or absolute) and vertical base velocity,
-roll/pitch, action rate and a termination penalty, a torque-headroom penalty
+``paper`` preset): heading error (1 − cos yaw or |yaw|), lateral (squared or absolute) and
+vertical base velocity, roll/pitch, action rate and a termination penalty, a torque-headroom penalty
 (``torque_headroom_term``), and a target speed for the velocity term (``velocity_target``).
 
 Every function takes plain arrays (numpy or JAX, unbatched or with leading batch axes), so the MJX
