@@ -208,13 +208,7 @@ class SpotGymEnv(gymnasium.Env):
             config=self.config.reward,
         )
         if self.config.command.enabled:
-            root, dof = idx.root_qpos_adr, idx.root_dof_adr
-            velocity_xy, yaw_rate = command_lib.heading_velocity(
-                qpos[root + 3 : root + 7], qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
-            )
-            tracking, more = command_lib.tracking_reward(
-                command, velocity_xy, yaw_rate, self.config.command, self.sim.joint_offset(qpos)
-            )
+            tracking, more, velocity_xy, yaw_rate = self.sim.command_tracking(command, qpos, qvel)
             rew = rew + tracking
             metrics = {**metrics, **more, "yaw_rate": yaw_rate}
             metrics.update(velocity_heading_x=velocity_xy[0], velocity_heading_y=velocity_xy[1])

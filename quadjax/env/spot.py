@@ -190,6 +190,21 @@ class SpotEnv:
         joints = self.index.qpos_adr
         return qpos[joints] - self._home_qpos[joints]
 
+    def command_tracking(
+        self, command: jax.Array, qpos: jax.Array, qvel: jax.Array
+    ) -> tuple[jax.Array, dict[str, jax.Array], jax.Array, jax.Array]:
+        """The tracking reward of ``command`` [3] at the state ``qpos``, ``qvel`` and its metrics
+        (``command_lib.tracking_reward``), with the heading-frame base velocity [2] and yaw rate
+        it was computed from; the MJX step and the Gymnasium adapter both call this."""
+        root, dof = self.index.root_qpos_adr, self.index.root_dof_adr
+        velocity_xy, yaw_rate = command_lib.heading_velocity(
+            qpos[root + 3 : root + 7], qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
+        )
+        tracking, metrics = command_lib.tracking_reward(
+            command, velocity_xy, yaw_rate, self.config.command, self.joint_offset(qpos)
+        )
+        return tracking, metrics, velocity_xy, yaw_rate
+
     def _with_extras(
         self, base: jax.Array, sensordata: jax.Array, last_action: jax.Array
     ) -> jax.Array:
@@ -390,13 +405,8 @@ class SpotEnv:
             metrics = {**metrics, **shaping_metrics}
         command = state.command
         if commands:  # the reward tracks the command the action answered
-            root, dof = idx.root_qpos_adr, idx.root_dof_adr
-            base_quat, qvel = snap.qpos[root + 3 : root + 7], snap.qvel
-            velocity_xy, yaw_rate = command_lib.heading_velocity(
-                base_quat, qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
-            )
-            tracking, tracking_metrics = command_lib.tracking_reward(
-                state.command, velocity_xy, yaw_rate, cfg.command, self.joint_offset(snap.qpos)
+            tracking, tracking_metrics, _, _ = self.command_tracking(
+                state.command, snap.qpos, snap.qvel
             )
             rew = rew + tracking
             metrics = {**metrics, **tracking_metrics}
