@@ -48,8 +48,8 @@ class RewardConfig:
     base about world z from the x axis, the direction it faces at reset)."""
     heading_angle_weight: float = 0.0
     """Penalty weight on |yaw|, rad: linear, so a steady 3° off course costs 0.05 a step per unit
-    weight where 1 − cos(yaw) costs 0.001 (docs/gait.md "Heading": the lateral drift left over
-    by the linear lateral term is a small constant yaw)."""
+    weight where 1 − cos(yaw) costs 0.001 (docs/gait.md "The nominal robot is at the edge of
+    what training saw": the lateral drift left over by the linear lateral term)."""
     lateral_velocity_weight: float = 0.0
     """Penalty weight on the squared world-y base velocity, (m/s)²."""
     lateral_speed_weight: float = 0.0
