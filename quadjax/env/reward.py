@@ -177,6 +177,7 @@ def shaping_terms(
     """
     v = jnp.asarray(base_velocity)
     gravity = projected_gravity(base_quat)
+    psi = yaw(base_quat)
     extra = {}
     if joint_torque is not None:
         extra["torque_headroom"] = torque_headroom_term(
@@ -184,8 +185,8 @@ def shaping_terms(
         )
     return {
         **extra,
-        "heading": 1.0 - jnp.cos(yaw(base_quat)),
-        "heading_angle": jnp.abs(yaw(base_quat)),
+        "heading": 1.0 - jnp.cos(psi),
+        "heading_angle": jnp.abs(psi),
         "lateral_velocity": jnp.square(v[..., 1]),
         "lateral_speed": jnp.abs(v[..., 1]),
         "vertical_velocity": jnp.square(v[..., 2]),
