@@ -148,6 +148,13 @@ def test_index_tables(model, index):
     assert model.site_bodyid[index.imu_site_id] == index.base_body_id
     assert model.geom_bodyid[index.floor_geom_id] == 0
     assert 0.3 < index.nominal_com_height < index.home_qpos[2]
+    # The base's slices of qpos / qvel: position then a unit quaternion; linear then angular.
+    np.testing.assert_allclose(np.linalg.norm(index.home_qpos[index.base_quat]), 1.0)
+    assert index.home_qpos[index.base_pos][2] == index.home_qpos[2]
+    data = mujoco.MjData(model)
+    data.qvel[:6] = np.arange(1.0, 7.0)
+    np.testing.assert_array_equal(data.qvel[index.base_linvel], [1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(data.qvel[index.base_angvel], [4.0, 5.0, 6.0])
 
 
 def test_stands_at_home_and_sensors_read_sensibly(model, index):

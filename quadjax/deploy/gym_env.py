@@ -253,12 +253,12 @@ class SpotGymEnv(gymnasium.Env):
 
     def _info(self) -> dict[str, Any]:
         d, idx = self.data, self.index
-        root, dof, sensor = idx.root_qpos_adr, idx.root_dof_adr, idx.sensor_slices
+        sensor = idx.sensor_slices
         return {
             "com_height_m": float(d.subtree_com[idx.base_body_id, 2]),
-            "base_pos_m": d.qpos[root : root + 3].copy(),
-            "base_quat": d.qpos[root + 3 : root + 7].copy(),
-            "base_vel_m_s": d.qvel[dof : dof + 3].copy(),
+            "base_pos_m": d.qpos[idx.base_pos].copy(),
+            "base_quat": d.qpos[idx.base_quat].copy(),
+            "base_vel_m_s": d.qvel[idx.base_linvel].copy(),
             "abs_torque_nm": np.abs(d.actuator_force[idx.actuator_ids]),
             "torque_limit_nm": self.model.actuator_forcerange[idx.actuator_ids, 1].copy(),
             "foot_force_n": np.array([d.sensordata[sensor[f"{leg}_contact"]][0]

@@ -196,9 +196,9 @@ class SpotEnv:
         """The tracking reward of ``command`` [3] at the state ``qpos``, ``qvel`` and its metrics
         (``command_lib.tracking_reward``), with the heading-frame base velocity [2] and yaw rate
         it was computed from; the MJX step and the Gymnasium adapter both call this."""
-        root, dof = self.index.root_qpos_adr, self.index.root_dof_adr
+        idx = self.index
         velocity_xy, yaw_rate = command_lib.heading_velocity(
-            qpos[root + 3 : root + 7], qvel[dof : dof + 3], qvel[dof + 3 : dof + 6]
+            qpos[idx.base_quat], qvel[idx.base_linvel], qvel[idx.base_angvel]
         )
         tracking, metrics = command_lib.tracking_reward(
             command, velocity_xy, yaw_rate, self.config.command, self.joint_offset(qpos)
@@ -390,10 +390,9 @@ class SpotEnv:
             config=cfg.reward,
         )
         if cfg.reward.shaping_weights:
-            root, dof = idx.root_qpos_adr, idx.root_dof_adr
             shaping, shaping_metrics = reward.shaping_reward(
-                base_quat=snap.qpos[root + 3 : root + 7],
-                base_velocity=snap.qvel[dof : dof + 3],
+                base_quat=snap.qpos[idx.base_quat],
+                base_velocity=snap.qvel[idx.base_linvel],
                 action=action,
                 last_action=state.action_history[0],
                 terminated=snap.terminated.astype(jnp.float32),

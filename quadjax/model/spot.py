@@ -83,6 +83,26 @@ class SpotIndex:
     nominal_com_height: float
     """Settled whole-body COM height when standing at ``home``, m."""
 
+    @property
+    def base_pos(self) -> slice:
+        """Slice of ``qpos``: the base position [3], world frame, m."""
+        return slice(self.root_qpos_adr, self.root_qpos_adr + 3)
+
+    @property
+    def base_quat(self) -> slice:
+        """Slice of ``qpos``: the base orientation [4], quaternion (w, x, y, z)."""
+        return slice(self.root_qpos_adr + 3, self.root_qpos_adr + 7)
+
+    @property
+    def base_linvel(self) -> slice:
+        """Slice of ``qvel``: the base linear velocity [3], world frame, m/s."""
+        return slice(self.root_dof_adr, self.root_dof_adr + 3)
+
+    @property
+    def base_angvel(self) -> slice:
+        """Slice of ``qvel``: the base angular velocity [3], body frame, rad/s."""
+        return slice(self.root_dof_adr + 3, self.root_dof_adr + 6)
+
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> SpotIndex:
         """Build the tables by name; raises ``ValueError`` if a required name is missing."""
