@@ -158,17 +158,6 @@ def margin_env(env: EnvConfig) -> EnvConfig:
     return dataclasses.replace(env, randomize=rand, reward=rew, action_latency_max=3)
 
 
-def straight_env(env: EnvConfig) -> EnvConfig:
-    """The straight-line options of the ``cpu`` and ``gpu`` presets over ``env`` (docs/gait.md,
-    "Share 0.5, a lateral weight of 1 and a heading weight of 0.3"; each a deviation in
-    docs/paper.md): half of the episodes draw the margins' strength and payload, the rest train
-    the nominal robot (``margin_share`` 0.5), a linear lateral-speed penalty |v_y| (weight 1.0)
-    and a linear heading penalty |ψ| (weight 0.3) beside the walker's quadratic ones."""
-    rand = dataclasses.replace(env.randomize, margin_share=0.5)
-    rew = dataclasses.replace(env.reward, lateral_speed_weight=1.0, heading_angle_weight=0.3)
-    return dataclasses.replace(env, randomize=rand, reward=rew)
-
-
 WALKER_STD = {"init_log_std": math.log(0.3), "std_min": 0.05, "std_max": 0.4}
 """Bounded exploration of the ``cpu`` and ``gpu`` presets: σ starts at 0.3, stays in [0.05, 0.4]."""
 
@@ -189,8 +178,7 @@ it."""
 
 def cpu() -> RunConfig:
     """Sized for ``make train`` on a 2-core CPU: the paper's 1 M steps, with the walker options and
-    the margins and the straight-line options (``walker_env``, ``margin_env``, ``straight_env``,
-    ``WALKER_STD``), in the ``gpu`` preset's shape at
+    the margins (``walker_env``, ``margin_env``, ``WALKER_STD``), in the ``gpu`` preset's shape at
     256 envs: 256 envs × 20 steps, 32 minibatches of 160, 4 epochs (128 gradient steps an
     iteration), gradient clipping 1.0 (docs/gait.md "Small minibatches"), and σ's upper bound
     falling from 0.4 to 0.1 over the run (``std_max_final``; docs/gait.md "Exploration noise").
@@ -200,18 +188,18 @@ def cpu() -> RunConfig:
     ppo = PPOConfig(num_envs=256, unroll_length=20, total_steps=1_000_000, num_epochs=4,
                     minibatch_size=160, max_grad_norm=1.0, iterations_per_call=5,
                     std_max_final=0.1, **WALKER_STD)  # fmt: skip
-    return RunConfig(env=straight_env(margin_env(walker_env())), ppo=ppo,
+    return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
 def gpu() -> RunConfig:
     """Thousands of envs on one accelerator: 4096 envs x 20 steps, 32 minibatches, 4 epochs, 20 M
-    steps, with the ``cpu`` preset's env options (``walker_env``, ``margin_env``,
-    ``straight_env``) and ``WALKER_STD``."""
+    steps, with the walker options and the margins (``walker_env``, ``margin_env``,
+    ``WALKER_STD``)."""
     ppo = PPOConfig(num_envs=4096, unroll_length=20, total_steps=20_000_000, num_epochs=4,
                     minibatch_size=2560, max_grad_norm=1.0, iterations_per_call=1,
                     **WALKER_STD)  # fmt: skip
-    return RunConfig(env=straight_env(margin_env(walker_env())), ppo=ppo,
+    return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 

@@ -32,17 +32,6 @@ def test_paper_preset_is_the_papers_protocol():
     assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.0, 0.0)
 
 
-def test_walker_presets_have_the_straight_line_options_and_paper_has_none():
-    # docs/gait.md "Share 0.5, a lateral weight of 1 and a heading weight of 0.3".
-    for name in ("cpu", "gpu"):
-        env = cfg.preset(name).env
-        assert env.randomize.margin_share == 0.5
-        assert (env.reward.lateral_speed_weight, env.reward.heading_angle_weight) == (1.0, 0.3)
-    paper = cfg.preset("paper").env
-    assert paper.randomize.margin_share == 1.0
-    assert paper.reward.lateral_speed_weight == paper.reward.heading_angle_weight == 0.0
-
-
 def test_flags_override_preset_and_file(tmp_path):
     (tmp_path / "c.json").write_text(json.dumps({"ppo": {"num_epochs": 3, "gamma": 0.9}}))
     inv = cfg.parse_args(["--preset", "paper", "--config", str(tmp_path / "c.json"),

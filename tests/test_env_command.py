@@ -143,7 +143,7 @@ def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_the
         assert env.command.vy_range == (-0.5, 0.5) and env.command.wz_range == (-1.0, 1.0)
         r = env.reward
         assert r.velocity_weight == r.heading_weight == r.lateral_velocity_weight == 0.0
-        assert r.lateral_speed_weight == r.heading_angle_weight == 0.0  # cpu / gpu have them
+        assert r.lateral_speed_weight == r.heading_angle_weight == 0.0  # the linear ones too
     gpu, cpu = cfg.preset("joystick-gpu").env, cfg.preset("joystick").env
     assert gpu.randomize == cfg.preset("gpu").env.randomize  # the margins, on the GPU
     assert gpu.reward.torque_headroom_weight == cfg.preset("gpu").env.reward.torque_headroom_weight
