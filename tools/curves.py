@@ -174,11 +174,12 @@ def table(runs: dict[str, Curves], keys: Sequence[str], window: int, at: Sequenc
     for label, curves in runs.items():
         marks = at or [int(curves.steps[-1])]
         picks = sorted({int(np.searchsorted(curves.steps, m, side="right")) - 1 for m in marks})
+        means = {k: smoothed(curves, k, window) for k in keys}
         for s in range(curves.seeds):
             for j in picks:
                 if j < 0:
                     continue
-                cells = [f"{smoothed(curves, k, window)[s, j]:.3f}" for k in keys]
+                cells = [f"{means[k][s, j]:.3f}" for k in keys]
                 row = f"| {label} | {s} | {int(curves.steps[j]):,} | " + " | ".join(cells)
                 lines.append(row + " |")
     return "\n".join(lines)

@@ -148,9 +148,8 @@ class SpotEnv:
 
     def is_fallen(self, qpos: jax.Array) -> jax.Array:
         """[] bool: base origin below ``min_base_height`` or tilted past ``max_tilt``."""
-        adr = self.index.root_qpos_adr
-        height = qpos[adr + 2]
-        w, x, y, z = (qpos[adr + 3 + i] for i in range(4))
+        height = qpos[self.index.base_pos][2]
+        w, x, y, z = qpos[self.index.base_quat]
         norm2 = w * w + x * x + y * y + z * z
         up_z = 1.0 - 2.0 * (x * x + y * y) / norm2  # world-z component of the base z axis
         tilted = up_z < np.cos(self.config.max_tilt)
