@@ -124,11 +124,28 @@ def test_pose_is_the_distance_from_home_only_while_told_to_stand():
     assert float(off["reward/tracking_pose"]) == 0.0  # off by default
 
 
+def test_still_is_the_legs_speed_only_while_told_to_stand():
+    zero, moving = jnp.zeros(3), jnp.asarray([0.0, 0.0, 0.4])
+    velocity = jnp.asarray([2.0, -1.5] + [0.0] * 10)  # two joints swinging
+    assert float(command.still(zero, velocity)) == pytest.approx(3.5, rel=1e-5)  # L1, sign-blind
+    assert float(command.still(zero, jnp.zeros(12))) == 0.0  # legs at rest, in any pose
+    assert float(command.still(moving, velocity)) == 0.0  # a turn in place may swing them
+    assert float(command.still(zero, None)) == 0.0
+    weighted = CommandConfig(enabled=True, still_weight=0.02)
+    rest = (jnp.zeros(2), jnp.asarray(0.0))
+    total, metrics = command.tracking_reward(zero, *rest, weighted, joint_velocity=velocity)
+    assert float(metrics["reward/tracking_still"]) == pytest.approx(-0.02 * 3.5, rel=1e-5)
+    assert float(metrics["reward/tracking_pose"]) == 0.0  # no joint offset given
+    assert float(total) == pytest.approx(1.0 + 0.5 - 0.07, rel=1e-5)
+    _, off = command.tracking_reward(zero, *rest, CONFIG, joint_velocity=velocity)
+    assert float(off["reward/tracking_still"]) == 0.0  # off by default
+
+
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
                 {"linear_sigma": 0.0}, {"angular_weight": -1.0},
                 {"progress_weight": -0.1}, {"standing_weight": -1.0},
-                {"pose_weight": -0.5}):  # fmt: skip
+                {"pose_weight": -0.5}, {"still_weight": -0.01}):  # fmt: skip
         with pytest.raises(ValueError, match="command"):
             CommandConfig(**bad)
     with pytest.raises(ValueError, match="reset_mode"):

@@ -21,7 +21,8 @@ def env():
                           torque_headroom_weight=0.5)  # fmt: skip
     margins = RandomizeConfig(motor_strength_range=(0.5, 0.6), payload_mass_range=(10.0, 12.0),
                               payload_com_offset=0.02)  # fmt: skip
-    commands = CommandConfig(enabled=True, resample_s=0.04, zero_share=0.0, pose_weight=1.0)
+    commands = CommandConfig(enabled=True, resample_s=0.04, zero_share=0.0, pose_weight=1.0,
+                             still_weight=0.05)  # fmt: skip
     config = EnvConfig(obs_extras=EXTRAS, action_latency_max=1, push_velocity=0.5,
                        push_interval_s=0.02, reward=reward, randomize=margins,
                        command=commands)  # fmt: skip
@@ -91,7 +92,7 @@ def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):
     shaping += m["reward/torque_headroom"]
     tracking = m["reward/tracking_lin_vel"] + m["reward/tracking_ang_vel"]
     tracking += m["reward/tracking_progress"] + m["reward/tracking_standing"]  # weights 0 here
-    tracking += m["reward/tracking_pose"]  # 0: the command is not zero
+    tracking += m["reward/tracking_pose"] + m["reward/tracking_still"]  # 0: the command is not 0
     assert 0 < tracking <= 1.5
     assert float(s1.reward) == pytest.approx(paper + shaping + tracking, rel=1e-5, abs=1e-6)
 
@@ -140,7 +141,7 @@ def test_commands_are_observed_resampled_and_redrawn_at_reset(env, step, start):
         assert name in s1.metrics and float(s1.metrics[name]) >= 0
 
 
-def test_the_pose_term_pays_the_legs_off_home_while_told_to_stand(env, step, start):
+def test_the_pose_and_still_terms_pay_only_while_told_to_stand(env, step, start):
     told_to_stand = env.set_command(start, jnp.zeros(3))
     s1 = step(told_to_stand, jnp.full(12, 0.5))  # the legs move off the home pose
     joints = env.index.qpos_adr
@@ -149,6 +150,11 @@ def test_the_pose_term_pays_the_legs_off_home_while_told_to_stand(env, step, sta
     assert float(s1.metrics["reward/tracking_pose"]) == pytest.approx(-off, rel=1e-4)
     walking = step(start, jnp.full(12, 0.5))  # a non-zero command: nothing to pay
     assert float(walking.metrics["reward/tracking_pose"]) == 0.0
+    speed = np.abs(np.asarray(s1.data.qvel)[env.index.dof_adr]).sum()
+    assert speed > 0.1  # the legs are moving after the step
+    weight = env.config.command.still_weight
+    assert float(s1.metrics["reward/tracking_still"]) == pytest.approx(-weight * speed, rel=1e-4)
+    assert float(walking.metrics["reward/tracking_still"]) == 0.0
 
 
 def test_set_command_reaches_the_observation_in_both_adapters(env, start):

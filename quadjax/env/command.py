@@ -10,6 +10,7 @@ heading frame (world frame turned by the base's yaw, so level), ω_z the yaw rat
     tracking_progress = min(v_xy·ĉ_xy, ‖c_xy‖) + min(ω_z·sgn ω_cmd, |ω_cmd|)   (weight 0: off)
     tracking_standing = [c = 0] · (‖v_xy‖ + |ω_z|)          (a penalty, weight −w; 0: off)
     tracking_pose = [c = 0] · Σ_j |q_j − q_home,j|           (a penalty, weight −w; 0: off)
+    tracking_still = [c = 0] · Σ_j |q̇_j|                     (a penalty, weight −w; 0: off)
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ TERMS: tuple[str, ...] = (
     "tracking_progress",
     "tracking_standing",
     "tracking_pose",
+    "tracking_still",
 )
 """Tracking term names (logged as ``reward/<term>``, weighted)."""
 ERROR_METRICS: tuple[str, ...] = ("tracking_lin_vel_error", "tracking_ang_vel_error")
@@ -85,12 +87,13 @@ def tracking_terms(
     yaw_rate: Array,
     config: CommandConfig,
     joint_offset: Array | None = None,
+    joint_velocity: Array | None = None,
 ) -> dict[str, jax.Array]:
     """The unweighted tracking terms and their errors (``TERMS`` + ``ERROR_METRICS``).
 
     ``command`` [..., 3]; ``velocity_xy`` [..., 2] heading frame, m/s; ``yaw_rate`` [...] rad/s;
     ``joint_offset`` [..., J] the joint angles minus the home pose's, rad (None: the pose term
-    is 0).
+    is 0); ``joint_velocity`` [..., J] the joint velocities, rad/s (None: the still term is 0).
     """
     command, velocity_xy, yaw_rate = (jnp.asarray(a) for a in (command, velocity_xy, yaw_rate))
     lin_err2 = jnp.sum(jnp.square(command[..., :2] - velocity_xy), axis=-1)
@@ -101,6 +104,7 @@ def tracking_terms(
         "tracking_progress": progress(command, velocity_xy, yaw_rate),
         "tracking_standing": standing(command, velocity_xy, yaw_rate),
         "tracking_pose": pose(command, joint_offset),
+        "tracking_still": still(command, joint_velocity),
         "tracking_lin_vel_error": jnp.sqrt(lin_err2),
         "tracking_ang_vel_error": jnp.abs(ang_err),
     }
@@ -141,16 +145,24 @@ def pose(command: Array, joint_offset: Array | None) -> jax.Array:
     return jnp.where(still, jnp.sum(jnp.abs(jnp.asarray(joint_offset)), axis=-1), 0.0)
 
 
+def still(command: Array, joint_velocity: Array | None) -> jax.Array:
+    """[...] Σ_j |q̇_j| (rad/s) where the command is zero, else 0: how fast the legs move while
+    the robot is told to stand, so that it stops stepping without being held to one pose (0
+    everywhere when ``joint_velocity`` is None)."""
+    return pose(command, joint_velocity)  # the same masked L1 sum, over velocities
+
+
 def tracking_reward(
     command: Array,
     velocity_xy: Array,
     yaw_rate: Array,
     config: CommandConfig,
     joint_offset: Array | None = None,
+    joint_velocity: Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Σ weight · term over ``TERMS`` and the metrics: ``reward/<term>`` (weighted) and the
     unweighted ``ERROR_METRICS``. Arguments as ``tracking_terms``."""
-    terms = tracking_terms(command, velocity_xy, yaw_rate, config, joint_offset)
+    terms = tracking_terms(command, velocity_xy, yaw_rate, config, joint_offset, joint_velocity)
     total, contributions = reward.combine({name: terms[name] for name in TERMS}, config.weights)
     metrics = {f"reward/{name}": value for name, value in contributions.items()}
     metrics.update({name: terms[name] for name in ERROR_METRICS})

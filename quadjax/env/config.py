@@ -225,6 +225,9 @@ class CommandConfig:
     pose_weight: float = 0.0
     """Weight of the standing-pose penalty Σ_j |q_j − q_home,j| (rad) on the steps whose command
     is zero: stand on the home pose rather than step in place (0: off)."""
+    still_weight: float = 0.0
+    """Weight of the stand-still penalty Σ_j |q̇_j| (rad/s) on the steps whose command is zero:
+    stop the legs, in whatever pose they stop (0: off)."""
 
     def __post_init__(self) -> None:
         for name in ("vx_range", "vy_range", "wz_range"):
@@ -236,10 +239,10 @@ class CommandConfig:
         if self.resample_s < 0:
             raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
         weights = (self.linear_weight, self.angular_weight, self.progress_weight,
-                   self.standing_weight, self.pose_weight)  # fmt: skip
+                   self.standing_weight, self.pose_weight, self.still_weight)  # fmt: skip
         if min(weights) < 0:
             raise ValueError(
-                "command linear_, angular_, progress_, standing_, pose_weight must be >= 0"
+                "command linear_, angular_, progress_, standing_, pose_, still_weight must be >= 0"
             )
         if self.linear_sigma <= 0 or self.angular_sigma <= 0:
             raise ValueError("command linear_sigma and angular_sigma must be > 0")
@@ -253,6 +256,7 @@ class CommandConfig:
             "tracking_progress": self.progress_weight,
             "tracking_standing": -self.standing_weight,
             "tracking_pose": -self.pose_weight,
+            "tracking_still": -self.still_weight,
         }
 
 

@@ -200,8 +200,9 @@ class SpotEnv:
             qpos[idx.base_quat], qvel[idx.base_linvel], qvel[idx.base_angvel]
         )
         tracking, metrics = command_lib.tracking_reward(
-            command, velocity_xy, yaw_rate, self.config.command, self.joint_offset(qpos)
-        )
+            command, velocity_xy, yaw_rate, self.config.command, self.joint_offset(qpos),
+            qvel[idx.dof_adr],
+        )  # fmt: skip
         return tracking, metrics, velocity_xy, yaw_rate
 
     def _with_extras(
