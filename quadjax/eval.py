@@ -343,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.json).write_text(json.dumps(ev.clean_json(result), indent=2) + "\n")
         if driving:
             png = Path(args.json).with_suffix(".png")
-            joystick.plot(runs[0]["series"], png, f"{bundle.source}, seed {args.seed}")
+            name = "/".join(Path(str(bundle.source)).parts[-3:])  # no machine's absolute path
+            joystick.plot(runs[0]["series"], png, f"{name}, seed {args.seed}")
             print(f"plot: {png}")
     return 0
 
