@@ -344,7 +344,8 @@ def main(argv: list[str] | None = None) -> int:
         if driving:
             png = Path(args.json).with_suffix(".png")
             name = "/".join(Path(str(bundle.source)).parts[-3:])  # no machine's absolute path
-            joystick.plot(runs[0]["series"], png, f"{name}, seed {args.seed}")
+            title = f"{name}, seed index {args.seed_index}, episode seed {args.seed}"
+            joystick.plot(runs[0]["series"], png, title)
             print(f"plot: {png}")
     return 0
 
