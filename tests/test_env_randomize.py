@@ -225,6 +225,29 @@ def test_margin_share_gives_the_rest_the_nominal_robot(setup):
         dataclasses.replace(MARGINS, margin_share=1.5)
 
 
+def test_payload_share_unloads_some_episodes_and_keeps_every_strength(setup):
+    _, _, targets = setup
+    keys = jax.random.split(jax.random.PRNGKey(4), 4000)
+    draw = jax.vmap(lambda k, c: randomize.draw(k, c, targets), in_axes=(0, None))
+    full = draw(keys, MARGINS)
+    p = draw(keys, dataclasses.replace(MARGINS, payload_share=0.4))
+    payload = np.asarray(p.payload)
+    unloaded = payload[:, 0] == 0.0
+    assert unloaded.mean() == pytest.approx(0.6, abs=0.03)
+    # The loaded episodes keep the full run's payloads; every episode keeps its strength draw.
+    np.testing.assert_array_equal(payload[~unloaded], np.asarray(full.payload)[~unloaded])
+    np.testing.assert_array_equal(np.asarray(p.motor_strength), np.asarray(full.motor_strength))
+    assert np.asarray(p.motor_strength)[unloaded].min() < 0.75  # weak motors without a payload
+    # Independent of the strength draw, and the unloaded episodes' COM target is the bare robot's.
+    assert abs(np.corrcoef(np.asarray(p.motor_strength), unloaded)[0, 1]) < 0.05
+    bare = draw(keys, dataclasses.replace(MARGINS, payload_mass_range=(0.0, 0.0)))
+    np.testing.assert_allclose(
+        np.asarray(p.com_height)[unloaded], np.asarray(bare.com_height)[unloaded], atol=1e-6
+    )
+    with pytest.raises(ValueError, match="payload_share"):
+        dataclasses.replace(MARGINS, payload_share=-0.1)
+
+
 def test_motor_strength_scales_gains_and_limits_in_mjx_as_in_mujoco(setup):
     model, index, targets = setup
     params = randomize.nominal_params(targets).replace(motor_strength=jnp.asarray(0.75))

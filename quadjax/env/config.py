@@ -146,6 +146,11 @@ class RandomizeConfig:
     """Share of the episodes that draw the motor strength and the payload above; the others get
     the nominal robot (strength 1, no payload), so that it is not at the edge of what training
     sees (docs/gait.md "The nominal robot is at the edge of what training saw"). 1: all."""
+    payload_share: float = 1.0
+    """Share of the episodes with margins that carry the payload; the others carry none (0 kg),
+    drawn apart from the strength, so that every episode keeps the strength range while the
+    unloaded robot, the one the targets are measured on, is a share of training (the payload moves
+    the nominal robot's stance most: docs/gait.md). 1: all."""
 
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
@@ -161,6 +166,8 @@ class RandomizeConfig:
             raise ValueError("payload_com_offset must be >= 0")
         if not 0 <= self.margin_share <= 1:
             raise ValueError(f"margin_share must lie in [0, 1], got {self.margin_share}")
+        if not 0 <= self.payload_share <= 1:
+            raise ValueError(f"payload_share must lie in [0, 1], got {self.payload_share}")
         if not 0 <= self.joint_friction_range < 1:
             raise ValueError("joint_friction_range must lie in [0, 1)")
         if not 0 <= self.link_mass_clip < 1 or self.link_mass_std < 0:
@@ -180,7 +187,7 @@ class RandomizeConfig:
         """This config with the margins beyond Table 2 off (the evaluation's ``--randomize``)."""
         return dataclasses.replace(
             self, motor_strength_range=(1.0, 1.0), payload_mass_range=(0.0, 0.0),
-            payload_com_offset=0.0, margin_share=1.0,
+            payload_com_offset=0.0, margin_share=1.0, payload_share=1.0,
         )  # fmt: skip
 
 

@@ -181,6 +181,9 @@ def draw(key: jax.Array, config: RandomizeConfig, targets: DomainTargets) -> Dom
         on = jax.random.uniform(jax.random.fold_in(key, 2), ()) < config.margin_share
         motor = None if motor is None else jnp.where(on, motor, 1.0)
         payload = None if payload is None else jnp.where(on, payload, 0.0)
+    if config.payload_share < 1 and payload is not None:
+        loaded = jax.random.uniform(jax.random.fold_in(key, 3), ()) < config.payload_share
+        payload = jnp.where(loaded, payload, 0.0)
     return DomainParams(
         joint_friction_scale=friction,
         link_mass_scale=mass,
