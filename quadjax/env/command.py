@@ -135,21 +135,26 @@ def standing(command: Array, velocity_xy: Array, yaw_rate: Array) -> jax.Array:
     return jnp.where(still, speed, 0.0)
 
 
+def _told_to_stand_l1(command: Array, values: Array | None) -> jax.Array:
+    """[...] Σ_j |values_j| where the command is zero, else 0 (0 everywhere for None)."""
+    stand = told_to_stand(command)
+    if values is None:
+        return jnp.zeros(stand.shape, jnp.float32)
+    return jnp.where(stand, jnp.sum(jnp.abs(jnp.asarray(values)), axis=-1), 0.0)
+
+
 def pose(command: Array, joint_offset: Array | None) -> jax.Array:
     """[...] Σ_j |q_j − q_home,j| (rad) where the command is zero, else 0: how far the legs are
     from the home pose while the robot is told to stand, so that it stands on it instead of
     stepping in place (0 everywhere when ``joint_offset`` is None)."""
-    still = told_to_stand(command)
-    if joint_offset is None:
-        return jnp.zeros(still.shape, jnp.float32)
-    return jnp.where(still, jnp.sum(jnp.abs(jnp.asarray(joint_offset)), axis=-1), 0.0)
+    return _told_to_stand_l1(command, joint_offset)
 
 
 def still(command: Array, joint_velocity: Array | None) -> jax.Array:
     """[...] Σ_j |q̇_j| (rad/s) where the command is zero, else 0: how fast the legs move while
     the robot is told to stand, so that it stops stepping without being held to one pose (0
     everywhere when ``joint_velocity`` is None)."""
-    return pose(command, joint_velocity)  # the same masked L1 sum, over velocities
+    return _told_to_stand_l1(command, joint_velocity)
 
 
 def tracking_reward(
