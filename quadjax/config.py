@@ -218,17 +218,17 @@ def joystick_env(env: EnvConfig) -> EnvConfig:
 
 def joystick() -> RunConfig:
     """The ``cpu`` preset's walker options and its former 64 × 64 geometry (``CPU_64X64``) with
-    velocity commands (``joystick_env``) for 1.66 M steps, without the margins (a CPU budget
+    velocity commands (``joystick_env``) for 2.52 M steps, without the margins (a CPU budget
     learns to follow commands without them, not with them; docs/joystick.md): motor strength 1,
     no payload, Table 2 ground friction, up to one step of latency, no headroom term; tracking
-    kernels σ = 0.5 and the progress term (weight 0.5); σ's bound stays 0.4 (no ``std_max_final``:
-    its runs predate it)."""
+    kernels σ = 0.5, the progress term (weight 0.5), 30 % zero commands, and σ's upper bound
+    falling from 0.4 to 0.1 over the run (``std_max_final``; docs/joystick.md, the ninth run)."""
     config = cpu()
     env = joystick_env(walker_env())
     command = dataclasses.replace(
-        env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5
+        env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5, zero_share=0.3
     )
-    ppo = dataclasses.replace(config.ppo, total_steps=1_660_000, std_max_final=0.0, **CPU_64X64)
+    ppo = dataclasses.replace(config.ppo, total_steps=2_519_040, std_max_final=0.1, **CPU_64X64)
     return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
 
 
