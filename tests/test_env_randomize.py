@@ -173,6 +173,16 @@ MARGINS = RandomizeConfig(motor_strength_range=(0.7, 1.1), payload_mass_range=(2
                           payload_com_offset=0.05)  # fmt: skip
 
 
+def _draws(targets, seed: int, **changes):
+    """4000 draws of ``MARGINS`` with ``changes``, those of ``MARGINS`` itself and of ``MARGINS``
+    without a payload, from the same keys: (changed, full, bare)."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), 4000)
+    draw = jax.vmap(lambda k, c: randomize.draw(k, c, targets), in_axes=(0, None))
+    changed = dataclasses.replace(MARGINS, **changes)
+    bare = dataclasses.replace(MARGINS, payload_mass_range=(0.0, 0.0))
+    return draw(keys, changed), draw(keys, MARGINS), draw(keys, bare)
+
+
 def test_margins_are_off_by_default_and_keep_the_table2_stream(setup):
     _, _, targets = setup
     key = jax.random.PRNGKey(5)
@@ -203,11 +213,7 @@ def test_margin_draws_are_uniform_in_their_ranges(setup):
 
 
 def test_margin_share_gives_the_rest_the_nominal_robot(setup):
-    _, _, targets = setup
-    keys = jax.random.split(jax.random.PRNGKey(3), 4000)
-    draw = jax.vmap(lambda k, c: randomize.draw(k, c, targets), in_axes=(0, None))
-    full = draw(keys, MARGINS)
-    p = draw(keys, dataclasses.replace(MARGINS, margin_share=0.3))
+    p, full, bare = _draws(setup[2], 3, margin_share=0.3)
     s, payload = np.asarray(p.motor_strength), np.asarray(p.payload)
     nominal = s == 1.0
     # One draw decides both: a nominal episode has strength 1 and no payload at all.
@@ -217,7 +223,6 @@ def test_margin_share_gives_the_rest_the_nominal_robot(setup):
     np.testing.assert_array_equal(s[~nominal], np.asarray(full.motor_strength)[~nominal])
     np.testing.assert_array_equal(np.asarray(p.link_mass_scale), np.asarray(full.link_mass_scale))
     # The nominal episodes' COM target is the unloaded robot's.
-    bare = draw(keys, dataclasses.replace(MARGINS, payload_mass_range=(0.0, 0.0)))
     np.testing.assert_allclose(
         np.asarray(p.com_height)[nominal], np.asarray(bare.com_height)[nominal], atol=1e-6
     )
@@ -226,11 +231,7 @@ def test_margin_share_gives_the_rest_the_nominal_robot(setup):
 
 
 def test_payload_share_unloads_some_episodes_and_keeps_every_strength(setup):
-    _, _, targets = setup
-    keys = jax.random.split(jax.random.PRNGKey(4), 4000)
-    draw = jax.vmap(lambda k, c: randomize.draw(k, c, targets), in_axes=(0, None))
-    full = draw(keys, MARGINS)
-    p = draw(keys, dataclasses.replace(MARGINS, payload_share=0.4))
+    p, full, bare = _draws(setup[2], 4, payload_share=0.4)
     payload = np.asarray(p.payload)
     unloaded = payload[:, 0] == 0.0
     assert unloaded.mean() == pytest.approx(0.6, abs=0.03)
@@ -240,7 +241,6 @@ def test_payload_share_unloads_some_episodes_and_keeps_every_strength(setup):
     assert np.asarray(p.motor_strength)[unloaded].min() < 0.75  # weak motors without a payload
     # Independent of the strength draw, and the unloaded episodes' COM target is the bare robot's.
     assert abs(np.corrcoef(np.asarray(p.motor_strength), unloaded)[0, 1]) < 0.05
-    bare = draw(keys, dataclasses.replace(MARGINS, payload_mass_range=(0.0, 0.0)))
     np.testing.assert_allclose(
         np.asarray(p.com_height)[unloaded], np.asarray(bare.com_height)[unloaded], atol=1e-6
     )
