@@ -139,6 +139,7 @@ def top_modules(dist_name: str) -> set[str]:
 def test_quadjax_imports_with_the_host_packages_plus_the_fetched_ones():
     blocked = sorted(set().union(*(top_modules(n) for n in gpu_wheels.UNUSED)))
     assert "flask" in blocked and "gcsfs" in blocked and "google.cloud.storage" in blocked
+    assert "mujoco.studio" in blocked and "mujoco_studio_wasm" in blocked
     proc = subprocess.run([sys.executable, "-c", PROBE, json.dumps(blocked)], cwd=ROOT,
                           capture_output=True, text=True, timeout=560)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]

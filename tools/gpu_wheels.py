@@ -34,6 +34,9 @@ _UNUSED_BY_WHY = {
                   "decorator", "cffi", "pycparser"),
     # brax.visualizer's web server
     "brax flask": ("flask", "flask-cors", "blinker", "itsdangerous"),
+    # mujoco's Studio app and Filament renderer (mujoco.studio, mujoco.mjrf; 11 MB of wheels):
+    # quadjax renders through mujoco.Renderer and opens mujoco.viewer only on a desktop
+    "mujoco studio": ("mujoco-studio", "mujoco-studio-wasm"),
 }  # fmt: skip
 UNUSED = frozenset(name for names in _UNUSED_BY_WHY.values() for name in names)
 
