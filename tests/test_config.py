@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+from pathlib import Path
 
 import pytest
 
@@ -32,6 +33,23 @@ def test_paper_preset_is_the_papers_protocol():
     # docs/joystick.md), stays in gpu.
     assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.0)
     assert j.total_steps == 2_519_040
+
+
+def test_gpu_ablation_variants_resolve_over_the_cpu_preset():
+    """Each tools/margin_variants/*.json (the GPU run's margins ablation) is a valid --config over
+    the cpu preset, and sets what it says."""
+    variants = sorted((Path(__file__).parents[1] / "tools" / "margin_variants").glob("*.json"))
+    resolved = {}
+    for path in variants:
+        c = cfg.resolve(cfg.parse_args(["--preset", "cpu", "--config", str(path)]))
+        env = json.loads(path.read_text())["env"]
+        assert c.env.action_latency_max == env["action_latency_max"], path.name
+        assert c.env.randomize.motor_strength_range == tuple(
+            env["randomize"]["motor_strength_range"]), path.name  # fmt: skip
+        resolved[path.stem] = c
+    assert {"margins", "walker", "margins_payload_half"} <= set(resolved)
+    assert resolved["margins_payload_half"].env.randomize.payload_share == 0.5
+    assert resolved["margins"].env.randomize.payload_share == 1.0
 
 
 def test_flags_override_preset_and_file(tmp_path):
