@@ -30,6 +30,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import jax
 import numpy as np
 
 from quadjax import __version__, checkpoint, provenance
@@ -52,9 +53,12 @@ def check_observations(policy: NumpyPolicy, n: int = 256) -> np.ndarray:
 
 
 def jax_actions(path: Path | str, obs: np.ndarray, seed_index: int = 0) -> np.ndarray:
-    """``[n, action_dim]`` actions of the checkpoint's JAX policy on ``obs [n, obs_dim]``."""
+    """``[n, action_dim]`` actions of the checkpoint's JAX policy on ``obs [n, obs_dim]``, its
+    matmuls in full float32: a GPU's default precision (TF32 on H100/H200) is ~1e-4 off the
+    float32 arithmetic every exported file runs, more than ``CHECK_TOLERANCE``."""
     _, jax_policy, _ = checkpoint.load_policy(path, seed_index)
-    return np.asarray(jax_policy(obs))
+    with jax.default_matmul_precision("highest"):
+        return np.asarray(jax_policy(obs))
 
 
 def max_action_gap(

@@ -11,6 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 import pytest
 
@@ -226,6 +227,24 @@ def test_eval_is_deterministic_and_export_evaluates_identically(spot_run, tmp_pa
 
 
 @pytest.mark.slow
+def test_export_check_runs_the_jax_policy_in_full_float32(monkeypatch):
+    """A GPU's default matmul precision (TF32) puts the JAX actions ~3e-4 off the float32 numpy
+    file, over the check's 1e-5: the reference must be computed at "highest"."""
+    seen = []
+
+    def fake_load_policy(path, seed_index):
+        def policy(obs):
+            seen.append(jax.config.jax_default_matmul_precision)
+            return np.zeros((len(obs), 12), np.float32)
+
+        return None, policy, None
+
+    monkeypatch.setattr(export_cli.checkpoint, "load_policy", fake_load_policy)
+    actions = export_cli.jax_actions("run", np.zeros((3, 48), np.float32))
+    assert actions.shape == (3, 12) and seen == ["highest"]
+    assert jax.config.jax_default_matmul_precision != "highest"  # restored after the check
+
+
 def test_randomize_and_sweep(spot_run, tmp_path, monkeypatch):
     grid_class = ev.SweepGrid
 
