@@ -17,9 +17,11 @@ pytestmark = pytest.mark.slow
 
 def _tiny_gpu_run(directory):
     """tools/gpu_run.sh --tiny with two vmapped seeds, bench, ablation and scaling left out (the
-    ablation is more trainings of the same command; its plumbing is checked by hand)."""
+    ablation is more trainings of the same command; its plumbing is checked by hand), and the
+    train step's deadline set by GPU_RUN_DEADLINES."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_RUN_SKIP="bench ablation joystick scaling", GPU_SEEDS="2")  # fmt: skip
+               GPU_RUN_SKIP="bench ablation joystick scaling", GPU_SEEDS="2",
+               GPU_RUN_DEADLINES="120 300 240")  # fmt: skip
     argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
     return {"args": argv, "env": env, "timeout": 600}
 
@@ -65,6 +67,7 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["tiny"] is True
     assert summary["steps"]["train"]["rc"] == 0
+    assert summary["steps"]["train"]["deadline_s"] == 300  # GPU_RUN_DEADLINES, not --tiny's 240
     assert summary["steps"]["bench"] == {"skipped": "GPU_RUN_SKIP"}
     assert summary["steps"]["scaling"] == {"skipped": "GPU_RUN_SKIP"}
     assert summary["steps"]["ablation"] == {"skipped": "GPU_RUN_SKIP"}

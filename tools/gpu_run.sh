@@ -17,7 +17,8 @@
 # gpu_run.tgz, scaling.json, scaling.log, summary.json (every step: rc, wall, deadline).
 # --tiny shrinks every step to seconds of work (CPU test: tests/test_gpu_run.py); GPU_RUN_SKIP
 # (e.g. "bench ablation joystick scaling") leaves steps out, GPU_RUN_VARIANTS names the
-# ablation's variants (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s).
+# ablation's variants (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s),
+# GPU_RUN_DEADLINES and GPU_RUN_SCALING (below) the steps' deadlines and the scaling rows.
 set -uo pipefail
 out=${1:?usage: tools/gpu_run.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -59,6 +60,14 @@ else
   scaling_args=(--skip-brax --scaling 1024,4096,8192,16384,32768 --paper-seeds 1,5
                 --paper-iterations 30)
   seeds=${GPU_SEEDS:-3}; a=150; b=270; c=540
+fi
+# GPU_RUN_DEADLINES="BENCH TRAIN SCALING" (seconds) replaces the three steps' deadlines, and
+# GPU_RUN_SCALING (e.g. 1024,8192) the scaling step's num_envs, for a second, narrower call.
+[ -n "${GPU_RUN_DEADLINES:-}" ] && read -r a b c <<< "$GPU_RUN_DEADLINES"
+if [ -n "${GPU_RUN_SCALING:-}" ]; then
+  for i in "${!scaling_args[@]}"; do
+    [ "${scaling_args[$i]}" = "--scaling" ] && scaling_args[$((i + 1))]=$GPU_RUN_SCALING
+  done
 fi
 
 step bench "$a" "$out/bench.log" python3 -m quadjax.bench "${bench_args[@]}" \
