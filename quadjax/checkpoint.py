@@ -64,8 +64,11 @@ def _flat(tree: Any) -> dict[str, Any]:
     return {f"{i:05d}": x for i, x in enumerate(jax.tree.leaves(tree)) if np.size(x)}
 
 
-def _abstract_flat(tree: Any) -> dict[str, Any]:
-    return {k: jax.ShapeDtypeStruct(np.shape(x), x.dtype) for k, x in _flat(tree).items()}
+def _abstract_flat(tree: Any, sharding: Any = None) -> dict[str, Any]:
+    """``_flat(tree)`` as restore targets; ``sharding`` (if given) places every array, instead of
+    the sharding stored with the checkpoint (which names the devices it was saved from)."""
+    return {k: jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=sharding)
+            for k, x in _flat(tree).items()}  # fmt: skip
 
 
 def _unflat(flat: dict[str, Any], like: Any) -> Any:
@@ -226,10 +229,12 @@ def load_params(
         return {"params": jax.vmap(networks.init)(keys), "normalizer": norms}
 
     like = jax.eval_shape(fresh)
+    local = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     try:
         flat = _manager(step_dir.parent).restore(
             int(step_dir.name),
-            args=ocp.args.Composite(policy=ocp.args.StandardRestore(_abstract_flat(like))),
+            # on this process's first device: a policy saved on a GPU restores on a CPU
+            args=ocp.args.Composite(policy=ocp.args.StandardRestore(_abstract_flat(like, local))),
         )["policy"]
         tree = _unflat(flat, like)
     except Exception as err:  # orbax raises many types for damaged or mismatched trees

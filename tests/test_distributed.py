@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -126,6 +127,20 @@ def test_four_devices_really_split_the_work(runs):
     assert runs["4"]["env_devices"] == 4
     assert runs["4"]["all_reduce"]
     assert runs["4"]["shard_rows"] and not runs["1"]["shard_rows"]
+
+
+def test_a_policy_saved_from_two_devices_restores_on_one(tmp_path):
+    """Eval and export read the policy onto this process's device, whatever devices it was saved
+    from: two CPU devices here, a GPU in practice (orbax's stored sharding names them)."""
+    run = tmp_path / "run"
+    argv = [sys.executable, "-m", "quadjax.train", "--preset", "smoke", "--task", "point_mass",
+            "--num-seeds", "2", "--devices", "2", "--run-dir", str(run)]  # fmt: skip
+    proc = subprocess.run(argv, env=_cpu_env(2), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert len(jax.devices()) == 1
+    _, meta, _, params, _ = checkpoint.load_params(run, seed_index=1)
+    assert meta["num_seeds"] == 2
+    assert all(isinstance(x, np.ndarray) and np.isfinite(x).all() for x in jax.tree.leaves(params))
 
 
 def test_one_device_is_plain_make_train():
