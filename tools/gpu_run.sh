@@ -103,8 +103,10 @@ if ((${#variants[@]})); then
 else
   steps+=("\"ablation\": {\"skipped\": \"GPU_RUN_SKIP\"}")
 fi
-tr '\r' '\n' < "$out/train_full.log" | grep -v "step/s" | tail -n 300 > "$out/train.log"
-rm -f "$out/train_full.log"
+if [ -f "$out/train_full.log" ]; then  # absent when the train step is skipped
+  tr '\r' '\n' < "$out/train_full.log" | grep -v "step/s" | tail -n 300 > "$out/train.log"
+  rm -f "$out/train_full.log"
+fi
 for name in "${variants[@]}"; do
   { echo "== ablation $name"; tr '\r' '\n' < "$run/ablation/$name.log" | grep -v "step/s" | tail -n 20; } \
     >> "$out/train.log"
@@ -112,6 +114,7 @@ done
 # The ablation runs go back as checkpoints (the CPU evaluates RUN_DIR@SEED_INDEX); the gpu run also
 # as one exported .npz per seed.
 for ((i = 0; i < seeds; i++)); do
+  [ -d "$run/gpu" ] || break
   python3 -m quadjax.export "$run/gpu" "$run/gpu/policy_seed$i.npz" --seed-index "$i" \
     >> "$out/train.log" 2>&1
 done
