@@ -3,8 +3,9 @@
 # x86-64) lacks, at the versions of locks/gpu-py312.txt, and check every file's sha256 against the
 # lock. The set is the lock minus tools/gpu_host_packages.txt minus what quadjax never imports
 # (tools/gpu_wheels.py says which and why).
-#   tools/fetch_gpu_wheels.sh                       (or `make gpu-wheels`), about 28 MB
-#   tools/fetch_gpu_wheels.sh --with imageio-ffmpeg  also the mp4 writer of eval --video (+68 MB)
+#   tools/fetch_gpu_wheels.sh                       (or `make gpu-wheels`), about 25 MB
+#   tools/fetch_gpu_wheels.sh --with imageio-ffmpeg --with pyopengl
+#                                                   also eval --video's mp4 writer and EGL (+71 MB)
 #   tools/fetch_gpu_wheels.sh --list                 the packages, name==version, without network
 # Then copy the project with .whl/ to the host and there: . tools/gpu_env.sh
 set -euo pipefail

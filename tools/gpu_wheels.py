@@ -43,6 +43,7 @@ UNUSED = frozenset(name for names in _UNUSED_BY_WHY.values() for name in names)
 # Imported by one command only, and large: fetched with ``--with NAME``.
 OPTIONAL = {
     "imageio-ffmpeg": "mp4 writer of `quadjax.eval --video` (a 68 MB wheel: ffmpeg inside)",
+    "pyopengl": "mujoco's EGL / OSMesa rendering, `quadjax.eval --video` only (a 3 MB wheel)",
 }
 
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)")
