@@ -226,7 +226,6 @@ def test_eval_is_deterministic_and_export_evaluates_identically(spot_run, tmp_pa
     assert c["episodes"] == a["episodes"]
 
 
-@pytest.mark.slow
 def test_export_check_runs_the_jax_policy_in_full_float32(monkeypatch):
     """A GPU's default matmul precision (TF32) puts the JAX actions ~3e-4 off the float32 numpy
     file, over the check's 1e-5: the reference must be computed at "highest"."""
@@ -245,6 +244,7 @@ def test_export_check_runs_the_jax_policy_in_full_float32(monkeypatch):
     assert jax.config.jax_default_matmul_precision != "highest"  # restored after the check
 
 
+@pytest.mark.slow
 def test_randomize_and_sweep(spot_run, tmp_path, monkeypatch):
     grid_class = ev.SweepGrid
 
