@@ -50,25 +50,20 @@ if [ "$tiny" = "--tiny" ]; then
   ablation_preset=smoke
   joystick_preset=smoke
   scaling_args=(--num-envs 8 --unroll-length 4 --num-minibatches 2 --num-epochs 1 --iterations 1
-                --rounds 1 --skip-brax --scaling 8,16)
+                --rounds 1 --skip-brax --scaling "${GPU_RUN_SCALING:-8,16}")
   seeds=${GPU_SEEDS:-2}; a=120; b=240; c=240; budget=${GPU_RUN_BUDGET_S:-900}
 else
   bench_args=(--num-envs 4096 --compare env.reset_mode=cached)
   train_args=(--preset gpu)
   ablation_preset=cpu
   joystick_preset=joystick-gpu
-  scaling_args=(--skip-brax --scaling 1024,4096,8192,16384,32768 --paper-seeds 1,5
-                --paper-iterations 30)
+  scaling_args=(--skip-brax --scaling "${GPU_RUN_SCALING:-1024,4096,8192,16384,32768}"
+                --paper-seeds 1,5 --paper-iterations 30)
   seeds=${GPU_SEEDS:-3}; a=150; b=270; c=540
 fi
 # GPU_RUN_DEADLINES="BENCH TRAIN SCALING" (seconds) replaces the three steps' deadlines, and
-# GPU_RUN_SCALING (e.g. 1024,8192) the scaling step's num_envs, for a second, narrower call.
+# GPU_RUN_SCALING (e.g. 1024,8192, above) the scaling step's num_envs, for a second, narrower call.
 [ -n "${GPU_RUN_DEADLINES:-}" ] && read -r a b c <<< "$GPU_RUN_DEADLINES"
-if [ -n "${GPU_RUN_SCALING:-}" ]; then
-  for i in "${!scaling_args[@]}"; do
-    [ "${scaling_args[$i]}" = "--scaling" ] && scaling_args[$((i + 1))]=$GPU_RUN_SCALING
-  done
-fi
 
 step bench "$a" "$out/bench.log" python3 -m quadjax.bench "${bench_args[@]}" \
   --json "$out/bench.json" --deadline-s $(( a - 30 ))
