@@ -18,10 +18,11 @@ pytestmark = pytest.mark.slow
 def _tiny_gpu_run(directory):
     """tools/gpu_run.sh --tiny with two vmapped seeds, bench, ablation and scaling left out (the
     ablation is more trainings of the same command; its plumbing is checked by hand), and the
-    train step's deadline set by GPU_RUN_DEADLINES."""
+    train step's deadline set by GPU_RUN_DEADLINES and two extra arguments by GPU_RUN_TRAIN_ARGS."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
                GPU_RUN_SKIP="bench ablation joystick scaling", GPU_SEEDS="2",
-               GPU_RUN_DEADLINES="120 300 240")  # fmt: skip
+               GPU_RUN_DEADLINES="120 300 240",
+               GPU_RUN_TRAIN_ARGS="--std-max 2.0 --std-max-final 1.5")  # fmt: skip
     argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
     return {"args": argv, "env": env, "timeout": 600}
 
@@ -73,7 +74,9 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     assert summary["steps"]["ablation"] == {"skipped": "GPU_RUN_SKIP"}
     with tarfile.open(out / "gpu_run.tgz") as tar:
         names = tar.getnames()
+        config = json.load(tar.extractfile(next(n for n in names if n.endswith("gpu/config.json"))))
     assert any(n.endswith("policy_seed1.npz") for n in names)
     assert any(n.endswith("metrics.jsonl") for n in names)
+    assert config["ppo"]["std_max"] == 2.0 and config["ppo"]["std_max_final"] == 1.5  # extra args
     assert not any("/state" in n for n in names)  # env states stay behind: the policy is enough
     assert "no GPU" in (out / "card.txt").read_text()

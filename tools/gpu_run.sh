@@ -18,7 +18,9 @@
 # --tiny shrinks every step to seconds of work (CPU test: tests/test_gpu_run.py); GPU_RUN_SKIP
 # (e.g. "bench ablation joystick scaling") leaves steps out, GPU_RUN_VARIANTS names the
 # ablation's variants (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s),
-# GPU_RUN_DEADLINES and GPU_RUN_SCALING (below) the steps' deadlines and the scaling rows.
+# GPU_RUN_DEADLINES and GPU_RUN_SCALING (below) the steps' deadlines and the scaling rows;
+# GPU_RUN_TRAIN_ARGS and GPU_RUN_JOYSTICK_ARGS (e.g. "--std-max-final 0.1") are appended to the
+# gpu and the joystick-gpu trainings' arguments (a candidate measured before it is a preset).
 set -uo pipefail
 out=${1:?usage: tools/gpu_run.sh OUT_DIR [--tiny]}
 tiny=${2:-}
@@ -64,6 +66,9 @@ fi
 # GPU_RUN_DEADLINES="BENCH TRAIN SCALING" (seconds) replaces the three steps' deadlines, and
 # GPU_RUN_SCALING (e.g. 1024,8192, above) the scaling step's num_envs, for a second, narrower call.
 [ -n "${GPU_RUN_DEADLINES:-}" ] && read -r a b c <<< "$GPU_RUN_DEADLINES"
+read -ra extra_train <<< "${GPU_RUN_TRAIN_ARGS:-}"
+read -ra extra_joystick <<< "${GPU_RUN_JOYSTICK_ARGS:-}"
+train_args+=("${extra_train[@]}")
 
 step bench "$a" "$out/bench.log" python3 -m quadjax.bench "${bench_args[@]}" \
   --json "$out/bench.json" --deadline-s $(( a - 30 ))
@@ -88,7 +93,7 @@ if [[ " ${GPU_RUN_SKIP:-} " != *" ablation "* ]]; then
   done
 fi
 if [[ " ${GPU_RUN_SKIP:-} " != *" joystick "* ]]; then
-  beside joystick_gpu --preset "${joystick_preset}"  # docs/joystick.md, beside the ablation
+  beside joystick_gpu --preset "${joystick_preset}" "${extra_joystick[@]}"  # docs/joystick.md, beside the ablation
 fi
 XLA_PYTHON_CLIENT_MEM_FRACTION=0.6 step train "$b" "$out/train_full.log" python3 -m quadjax.train \
   "${train_args[@]}" --num-seeds "$seeds" --run-dir "$run/gpu" --overwrite
