@@ -128,6 +128,8 @@ def plot_metrics(rows: list[dict[str, Any]], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import save_png
+
     fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
     steps = [r["env_steps"] for r in rows]
     for ax, (name, label) in zip(axes.flat, PLOT, strict=True):
@@ -137,7 +139,7 @@ def plot_metrics(rows: list[dict[str, Any]], path: Path) -> None:
     for ax in axes[1]:
         ax.set_xlabel("env steps (per seed)")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
     plt.close(fig)
 
 

@@ -147,6 +147,8 @@ def plot(runs: dict[str, Curves], keys: Sequence[str], window: int, out: Path) -
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import save_png
+
     fig, axes = plt.subplots(len(keys), 1, figsize=(8, 3.2 * len(keys)), sharex=True, squeeze=False)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     styles = ("-", "--", ":", "-.")
@@ -163,7 +165,7 @@ def plot(runs: dict[str, Curves], keys: Sequence[str], window: int, out: Path) -
     axes[0, 0].set_title(f"trailing mean over {window} iterations")
     axes[-1, 0].set_xlabel("env steps per seed (M)")
     fig.tight_layout()
-    fig.savefig(out, dpi=100)
+    save_png(fig, out, dpi=100)
     plt.close(fig)
 
 

@@ -136,6 +136,8 @@ def plot(traces: dict[str, dict], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import save_png
+
     fig, ax = plt.subplots(figsize=(7, 5))
     for name, tr in traces.items():
         ax.plot(tr["xy"][:, 0], tr["xy"][:, 1], label=name)
@@ -143,14 +145,14 @@ def plot(traces: dict[str, dict], out: Path) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "trajectory.png", dpi=110)
+    save_png(fig, out / "trajectory.png", dpi=110)
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for name, tr in traces.items():
         ax.plot(tr["t"], tr["com_in"], label=name, lw=0.8)
     ax.set(xlabel="time, s", ylabel="COM height, in", title="whole-body COM height")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(out / "cog_trace.png", dpi=110)
+    save_png(fig, out / "cog_trace.png", dpi=110)
 
 
 def _policy_report(text: str, conditions: tuple[str, ...], envelope: dict | None) -> dict:
@@ -197,6 +199,8 @@ def plot_envelope(envelopes: dict[str, dict], out: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import save_png
+
     axes = list(next(iter(envelopes.values())))
     fig, grid = plt.subplots(2, len(axes), figsize=(3.2 * len(axes), 5.6), sharey="row",
                              squeeze=False)  # fmt: skip
@@ -218,7 +222,7 @@ def plot_envelope(envelopes: dict[str, dict], out: Path) -> None:
     grid[1, 0].set_ylabel("mean v_x, m/s")
     grid[0, -1].legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(out / "envelope.png", dpi=110)
+    save_png(fig, out / "envelope.png", dpi=110)
 
 
 def combine(dirs: list[Path], out: Path) -> int:

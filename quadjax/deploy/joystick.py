@@ -257,6 +257,8 @@ def plot(series: dict[str, np.ndarray], path: Path | str, title: str = "") -> No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import save_png
+
     fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
     labels = ("v_x (m/s)", "v_y (m/s)", "ω_z (rad/s)")
     t = series["time_s"]
@@ -270,7 +272,7 @@ def plot(series: dict[str, np.ndarray], path: Path | str, title: str = "") -> No
     if title:
         axes[0].set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
     plt.close(fig)
 
 
