@@ -5,11 +5,11 @@ or a ``.npz`` or ``.onnx`` written by ``python -m quadjax.export`` (an ``.onnx``
 onnxruntime). Everything else (control loop, action mapping, observation layout, normalizer,
 network) comes from it. Actions are deterministic (the policy mean; ``--action-noise SIGMA`` acts
 as in training instead); physics are nominal and sensors noise-free unless ``--randomize``
-(Table 2); latency, motor strength, a payload, observation noise and pushes are off unless asked
-for. Metric and option definitions: ``quadjax/deploy/evaluate.py`` and ``docs/deploy.md``; the
-JSON holds every metric, the table the main ones. A joystick run (docs/joystick.md) is driven by
-``--command VX,VY,WZ``, by ``--command-schedule course|FILE.json`` (tracking figures per segment,
-and a plot beside the JSON) or by hand with ``--viewer --teleop``.
+(Table 2); latency, motor strength, a payload, ground friction, link masses, observation noise
+and pushes are off unless asked for. Metric and option definitions: ``quadjax/deploy/evaluate.py``
+and ``docs/deploy.md``; the JSON holds every metric, the table the main ones. A joystick run
+(docs/joystick.md) is driven by ``--command VX,VY,WZ``, by ``--command-schedule course|FILE.json``
+(tracking figures per segment, and a plot beside the JSON) or by hand with ``--viewer --teleop``.
 
 Exit codes: 0 done; 2 a missing, corrupt or incompatible checkpoint or policy file (also an
 unknown extension, a file that is not ONNX, a model whose input size is not the env's), or bad
@@ -62,6 +62,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="actuator gains and force limits x S")  # fmt: skip
     p.add_argument("--payload", type=float, default=0.0, metavar="KG",
                    help="a box of KG kg on the base (its mass, COM and inertia)")  # fmt: skip
+    p.add_argument("--friction", type=float, default=None, metavar="MU",
+                   help="sliding mu of floor and feet (default: nominal)")  # fmt: skip
+    p.add_argument("--mass-scale", type=float, default=1.0, metavar="X",
+                   help="every link's mass and inertia x X")  # fmt: skip
     p.add_argument("--obs-noise", type=parse_obs_noise, default=0.0, metavar="SIGMA",
                    help="Gaussian noise on every observation entry, or per field: "
                         "gyro=0.05,joint_vel=0.1 (field units)")  # fmt: skip
@@ -168,14 +172,18 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     latencies = args.sweep_latency or (args.latency_steps,)
     if (min(args.latency_steps, *latencies) < 0 or args.push_force < 0 or args.payload < 0
-            or args.motor_strength <= 0 or not args.action_noise >= 0):  # fmt: skip
+            or args.motor_strength <= 0 or not args.action_noise >= 0 or args.mass_scale <= 0
+            or (args.friction is not None and args.friction <= 0)):  # fmt: skip
         print("error: latencies, --push-force, --payload and --action-noise must be >= 0, "
-              "--motor-strength > 0",
+              "--motor-strength, --friction and --mass-scale > 0",
               file=sys.stderr)  # fmt: skip
         return 2
-    if args.payload and (args.randomize or args.sweep):
-        print("error: --payload sets the physics; it does not combine with --randomize or --sweep",
-              file=sys.stderr)  # fmt: skip
+    fixed = {"payload_kg": args.payload, "ground_friction": args.friction,
+             "mass_scale": args.mass_scale}  # fmt: skip
+    physics = args.payload or args.friction is not None or args.mass_scale != 1.0
+    if physics and (args.randomize or args.sweep):
+        print("error: --payload, --friction and --mass-scale set the physics; they do not "
+              "combine with --randomize or --sweep", file=sys.stderr)  # fmt: skip
         return 2
     driving = args.command is not None or args.command_schedule is not None or args.teleop
     try:
@@ -239,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     settings = {"episodes": args.episodes, "seconds": seconds, "seed": args.seed,
                 "randomize": args.randomize, "seed_index": args.seed_index,
-                "payload_kg": args.payload, "action_noise": args.action_noise,
+                "payload_kg": args.payload, "ground_friction": args.friction,
+                "mass_scale": args.mass_scale, "action_noise": args.action_noise,
                 "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt, **robust,
                 "push": None if push is None else dataclasses.asdict(push)}  # fmt: skip
 
@@ -268,8 +277,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {err}", file=sys.stderr)
             return 2
     options = None
-    if args.payload:
-        options = {"params": fixed_params(env.targets, payload_kg=args.payload)}
+    if physics:
+        options = {"params": fixed_params(env.targets, **fixed)}
     try:
         if driving:
             source = teleop.source if teleop else joystick.schedule_source(schedule)

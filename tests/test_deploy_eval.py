@@ -278,7 +278,9 @@ def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
         "motors": ["--motor-strength", "0.7"],
         "noise": ["--obs-noise", "0.05"],
         "action": ["--action-noise", "0.2"],
-        "push": ["--push-force", "300", "--push-direction", "0"],
+        "friction": ["--friction", "0.1"],
+        "mass": ["--mass-scale", "1.3"],
+        "push": ["--push-force", "300", "--push-direction", "0"],  # last: its settings below
     }
     for name, flags in options.items():
         code, result = run_eval([*base, *flags], tmp_path, f"{name}.json")
@@ -290,6 +292,10 @@ def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
     assert result["settings"]["action_noise"] == 0.0 and nominal["settings"]["action_noise"] == 0.0
     code, _ = run_eval([*base, "--obs-noise", "elbow=0.1"], tmp_path, "bad.json")
     assert code == 2 and "unknown fields" in capsys.readouterr().err
+    for flags in (["--friction", "0.3", "--randomize"], ["--friction", "0"], ["--mass-scale", "0"]):
+        code, _ = run_eval([*base, *flags], tmp_path, "bad.json")
+        err = capsys.readouterr().err
+        assert code == 2 and err.startswith("error:") and err.count("\n") == 1, flags
 
 
 @pytest.mark.slow
