@@ -195,10 +195,11 @@ def cpu() -> RunConfig:
 def gpu() -> RunConfig:
     """Thousands of envs on one accelerator: 4096 envs x 20 steps, 32 minibatches, 4 epochs, 20 M
     steps, with the walker options and the margins (``walker_env``, ``margin_env``,
-    ``WALKER_STD``)."""
+    ``WALKER_STD``) and σ's upper bound falling from 0.4 to 0.1 over the run (``std_max_final``,
+    as in ``cpu``; docs/gait.md "The gpu preset"): three seeds in 4 min 25 s on one H200."""
     ppo = PPOConfig(num_envs=4096, unroll_length=20, total_steps=20_000_000, num_epochs=4,
                     minibatch_size=2560, max_grad_norm=1.0, iterations_per_call=1,
-                    **WALKER_STD)  # fmt: skip
+                    std_max_final=0.1, **WALKER_STD)  # fmt: skip
     return RunConfig(env=margin_env(walker_env()), ppo=ppo,
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
@@ -233,9 +234,11 @@ def joystick() -> RunConfig:
 
 
 def joystick_gpu() -> RunConfig:
-    """The ``gpu`` preset (4096 envs) with velocity commands (``joystick_env``), 100 M steps."""
+    """The ``gpu`` preset (4096 envs, its margins and σ's falling bound) with velocity commands
+    (``joystick_env``), 45 M steps (550 iterations): three seeds in 8 min on one H200
+    (docs/joystick.md)."""
     config = gpu()
-    ppo = dataclasses.replace(config.ppo, total_steps=100_000_000)
+    ppo = dataclasses.replace(config.ppo, total_steps=45_056_000)
     return dataclasses.replace(config, env=joystick_env(config.env), ppo=ppo)
 
 
