@@ -19,7 +19,7 @@ else
 fi
 {
   date -u +"%F %T UTC"; echo "commit $QUADJAX_COMMIT"
-  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv 2>/dev/null || echo "no GPU"
+  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no GPU"
   python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | grep -v "Failed to import"
 } > "$out/card.txt"
 cat "$out/card.txt"
