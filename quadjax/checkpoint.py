@@ -121,11 +121,14 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise CheckpointError(f"no checkpoint in {self.directory}")
+        # Onto this process's first device, not the stored sharding (which names the devices it
+        # was saved from: a GPU run would not resume on a CPU); the trainer places it after.
+        local = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         try:
             out = self._mngr.restore(
                 step,
                 args=ocp.args.Composite(
-                    state=ocp.args.StandardRestore(_abstract_flat(abstract_state)),
+                    state=ocp.args.StandardRestore(_abstract_flat(abstract_state, local)),
                     meta=ocp.args.JsonRestore(),
                 ),
             )

@@ -129,9 +129,10 @@ def test_four_devices_really_split_the_work(runs):
     assert runs["4"]["shard_rows"] and not runs["1"]["shard_rows"]
 
 
-def test_a_policy_saved_from_two_devices_restores_on_one(tmp_path):
-    """Eval and export read the policy onto this process's device, whatever devices it was saved
-    from: two CPU devices here, a GPU in practice (orbax's stored sharding names them)."""
+def test_a_run_saved_from_two_devices_restores_and_resumes_on_one(tmp_path):
+    """Eval and export read the policy, and ``--resume`` the whole state, onto this process's
+    device, whatever devices it was saved from: two CPU devices here, a GPU in practice (orbax's
+    stored sharding names them)."""
     run = tmp_path / "run"
     argv = [sys.executable, "-m", "quadjax.train", "--preset", "smoke", "--task", "point_mass",
             "--num-seeds", "2", "--devices", "2", "--run-dir", str(run)]  # fmt: skip
@@ -141,6 +142,11 @@ def test_a_policy_saved_from_two_devices_restores_on_one(tmp_path):
     _, meta, _, params, _ = checkpoint.load_params(run, seed_index=1)
     assert meta["num_seeds"] == 2
     assert all(isinstance(x, np.ndarray) and np.isfinite(x).all() for x in jax.tree.leaves(params))
+    resume = [*argv[:-4], "--devices", "1", "--run-dir", str(run), "--resume", "--total-steps",
+              "256"]  # fmt: skip
+    proc = subprocess.run(resume, env=_cpu_env(1), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert _resumed_from(proc.stderr) == 2 and checkpoint.Checkpointer(run).latest_step() == 4
 
 
 def test_one_device_is_plain_make_train():
