@@ -29,9 +29,11 @@ def test_paper_preset_is_the_papers_protocol():
     c, j = cfg.preset("cpu").ppo, cfg.preset("joystick").ppo  # the gpu shape at 256 envs; 64 × 64
     assert (c.num_envs, c.unroll_length, c.num_minibatches, c.max_grad_norm) == (256, 20, 32, 1.0)
     assert (j.num_envs, j.unroll_length, j.num_minibatches, j.max_grad_norm) == (64, 64, 4, None)
-    # σ's bound falls to 0.1 in cpu and joystick (docs/gait.md "Exploration noise",
-    # docs/joystick.md), stays in gpu.
-    assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.0)
+    # σ's bound falls to 0.1 in cpu, joystick, gpu and joystick-gpu (docs/gait.md "Exploration
+    # noise" and "The gpu preset", docs/joystick.md).
+    jg = cfg.preset("joystick-gpu").ppo
+    assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.1)
+    assert (jg.num_envs, jg.std_max_final, jg.total_steps) == (4096, 0.1, 45_056_000)
     assert j.total_steps == 2_519_040
 
 
