@@ -183,8 +183,9 @@ def cpu() -> RunConfig:
     iteration), gradient clipping 1.0 (docs/gait.md "Small minibatches"), and σ's upper bound
     falling from 0.4 to 0.1 over the run (``std_max_final``; docs/gait.md "Exploration noise").
     One seed ran 610–640 env-steps/s on an idle 2-core AMD EPYC (about 29 min for ``make
-    train``); the 64 × 64 geometry before it took 17 min 25 s on an idle Intel Xeon fresh clone
-    (docs/results/cpu_preset); several times slower on a loaded machine."""
+    train``) and 1,300–1,400 on another (15 min 16 s for a fresh clone's ``make train``;
+    docs/gait.md); the 64 × 64 geometry before it took 17 min 25 s on an idle Intel Xeon fresh
+    clone (docs/results/cpu_preset); several times slower on a loaded machine."""
     ppo = PPOConfig(num_envs=256, unroll_length=20, total_steps=1_000_000, num_epochs=4,
                     minibatch_size=160, max_grad_norm=1.0, iterations_per_call=5,
                     std_max_final=0.1, **WALKER_STD)  # fmt: skip
