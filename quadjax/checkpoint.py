@@ -64,10 +64,12 @@ def _flat(tree: Any) -> dict[str, Any]:
     return {f"{i:05d}": x for i, x in enumerate(jax.tree.leaves(tree)) if np.size(x)}
 
 
-def _abstract_flat(tree: Any, sharding: Any = None) -> dict[str, Any]:
-    """``_flat(tree)`` as restore targets; ``sharding`` (if given) places every array, instead of
-    the sharding stored with the checkpoint (which names the devices it was saved from)."""
-    return {k: jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=sharding)
+def _abstract_flat(tree: Any) -> dict[str, Any]:
+    """``_flat(tree)`` as restore targets on this process's first device, not the sharding stored
+    with the checkpoint (which names the devices it was saved from: a run saved on a GPU or on
+    several devices would not restore on one CPU); training's ``place`` shards it after."""
+    local = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+    return {k: jax.ShapeDtypeStruct(np.shape(x), x.dtype, sharding=local)
             for k, x in _flat(tree).items()}  # fmt: skip
 
 
@@ -121,14 +123,11 @@ class Checkpointer:
         step = self.latest_step() if step is None else step
         if step is None:
             raise CheckpointError(f"no checkpoint in {self.directory}")
-        # Onto this process's first device, not the stored sharding (which names the devices it
-        # was saved from: a GPU run would not resume on a CPU); the trainer places it after.
-        local = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         try:
             out = self._mngr.restore(
                 step,
                 args=ocp.args.Composite(
-                    state=ocp.args.StandardRestore(_abstract_flat(abstract_state, local)),
+                    state=ocp.args.StandardRestore(_abstract_flat(abstract_state)),
                     meta=ocp.args.JsonRestore(),
                 ),
             )
@@ -232,12 +231,10 @@ def load_params(
         return {"params": jax.vmap(networks.init)(keys), "normalizer": norms}
 
     like = jax.eval_shape(fresh)
-    local = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
     try:
         flat = _manager(step_dir.parent).restore(
             int(step_dir.name),
-            # on this process's first device: a policy saved on a GPU restores on a CPU
-            args=ocp.args.Composite(policy=ocp.args.StandardRestore(_abstract_flat(like, local))),
+            args=ocp.args.Composite(policy=ocp.args.StandardRestore(_abstract_flat(like))),
         )["policy"]
         tree = _unflat(flat, like)
     except Exception as err:  # orbax raises many types for damaged or mismatched trees
