@@ -1,6 +1,8 @@
 """PNG figures written as 256-colour palette images: a matplotlib line plot has a few dozen
 colours plus their anti-aliasing, so the palette keeps it to the eye at about 40 % of the bytes
 of matplotlib's RGBA PNG (docs/results/ holds over a hundred of them, and travels with the tree).
+Every plot quadjax writes goes through ``save_png`` or, where the caller writes the file itself
+(the sweep report's atomic write), ``png_bytes``.
 
     python -m quadjax.figures PNG ...      rewrites existing PNGs the same way, in place
 """
@@ -18,13 +20,20 @@ def _palette(image: Image.Image) -> Image.Image:
     )
 
 
-def save_png(fig, path, dpi: int = 100) -> Path:
-    """``fig.savefig(path, dpi=dpi)``, then written as an optimized palette PNG."""
+def png_bytes(fig, dpi: int = 100) -> bytes:
+    """``fig`` rendered at ``dpi`` as the bytes of an optimized palette PNG."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     buf.seek(0)
+    out = io.BytesIO()
+    _palette(Image.open(buf)).save(out, "PNG", optimize=True)
+    return out.getvalue()
+
+
+def save_png(fig, path, dpi: int = 100) -> Path:
+    """``fig.savefig(path, dpi=dpi)``, written as an optimized palette PNG."""
     path = Path(path)
-    _palette(Image.open(buf)).save(path, "PNG", optimize=True)
+    path.write_bytes(png_bytes(fig, dpi))
     return path
 
 

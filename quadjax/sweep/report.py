@@ -80,6 +80,8 @@ def plot(study: optuna.Study, trials: list[FrozenTrial], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from quadjax.figures import png_bytes
+
     fig, (hist, imp) = plt.subplots(1, 2, figsize=(12, 4.5))
     done = sorted((t for t in trials if t.state == TrialState.COMPLETE), key=lambda t: t.number)
     numbers, values = [t.number for t in done], [t.value for t in done]
@@ -106,10 +108,9 @@ def plot(study: optuna.Study, trials: list[FrozenTrial], path: Path) -> None:
                  ha="center", va="center")  # fmt: skip
         imp.set_axis_off()
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100)
+    data = png_bytes(fig, dpi=100)
     plt.close(fig)
-    _write(path, buf.getvalue())
+    _write(path, data)
 
 
 def _finite(x: Any) -> Any:
