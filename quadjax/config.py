@@ -236,11 +236,14 @@ def joystick() -> RunConfig:
 
 def joystick_gpu() -> RunConfig:
     """The ``gpu`` preset (4096 envs, its margins and σ's falling bound) with velocity commands
-    (``joystick_env``), 45 M steps (550 iterations): three seeds in 8 min on one H200
+    (``joystick_env``), 30 % zero commands and the standing penalty at 0.5 (the drift while
+    told to stand), 45 M steps (550 iterations): three seeds in 7 min 15 s on one H200
     (docs/joystick.md)."""
     config = gpu()
+    env = joystick_env(config.env)
+    command = dataclasses.replace(env.command, zero_share=0.3, standing_weight=0.5)
     ppo = dataclasses.replace(config.ppo, total_steps=45_056_000)
-    return dataclasses.replace(config, env=joystick_env(config.env), ppo=ppo)
+    return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
 
 
 def smoke() -> RunConfig:

@@ -168,6 +168,7 @@ def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_the
     assert cpu.randomize.payload_mass_range == (0.0, 0.0) and cpu.reward.torque_headroom_weight == 0
     assert cpu.randomize.enabled and cpu.randomize.ground_friction_range == (0.4, 1.2)  # Table 2
     assert cpu.command.progress_weight == 0.5 and cpu.command.linear_sigma == 0.5
-    assert cpu.command.zero_share == 0.3 and gpu.command.zero_share == 0.15
+    assert cpu.command.zero_share == gpu.command.zero_share == 0.3
+    assert gpu.command.standing_weight == 0.5 and cpu.command.standing_weight == 0.0
     assert cfg.preset("joystick-gpu").ppo.num_envs == 4096
     assert not cfg.preset("paper").env.command.enabled and not cfg.preset("cpu").env.command.enabled
