@@ -23,6 +23,7 @@ import pytest
 
 import quadjax.train
 from quadjax import checkpoint, config, export, rundir
+from quadjax.presets import preset
 from quadjax.train import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,7 +159,7 @@ def test_export_bad_output(out, text, finished, tmp_path, capfd):
 
 def test_every_float_field_is_checked_for_finiteness():
     # Generic over the tree: a tuple of floats deep in the env config, no check written for it.
-    base = config.preset("smoke")
+    base = preset("smoke")
     randomize = base.env.randomize.__class__(ground_friction_range=(0.4, float("inf")))
     bad = base.__class__(env=base.env.__class__(randomize=randomize))
     with pytest.raises(config.ConfigError, match="env.randomize.ground_friction_range is inf"):

@@ -8,30 +8,31 @@ import pytest
 
 from quadjax import config as cfg
 from quadjax.ppo.config import PPOConfig
+from quadjax.presets import PRESETS, preset
 
 
-@pytest.mark.parametrize("name", sorted(cfg.PRESETS))
+@pytest.mark.parametrize("name", sorted(PRESETS))
 def test_presets_validate_and_round_trip_json(name, tmp_path):
-    config = cfg.preset(name)
+    config = preset(name)
     config.validate()
     cfg.save_json(config, tmp_path / "c.json")
     assert cfg.load_json(tmp_path / "c.json") == config
 
 
 def test_paper_preset_is_the_papers_protocol():
-    p = cfg.preset("paper").ppo
+    p = preset("paper").ppo
     assert (p.num_envs, p.total_steps, p.minibatch_size, p.optimizer) == (25, 1_000_000, 64, "adam")
     assert (p.learning_rate, p.gamma, p.gae_lambda, p.clip_eps, p.entropy_coef) == (
         3e-4, 0.985, 0.95, 0.2, 0.01)  # fmt: skip
     assert p.actor_hidden == (200, 100) and p.critic_hidden == (200, 100)
-    g = cfg.preset("gpu").ppo
+    g = preset("gpu").ppo
     assert (g.num_envs, g.unroll_length, g.num_minibatches, g.num_epochs) == (4096, 20, 32, 4)
-    c, j = cfg.preset("cpu").ppo, cfg.preset("joystick").ppo  # the gpu shape at 256 envs; 64 × 64
+    c, j = preset("cpu").ppo, preset("joystick").ppo  # the gpu shape at 256 envs; 64 × 64
     assert (c.num_envs, c.unroll_length, c.num_minibatches, c.max_grad_norm) == (256, 20, 32, 1.0)
     assert (j.num_envs, j.unroll_length, j.num_minibatches, j.max_grad_norm) == (64, 64, 4, None)
     # σ's bound falls to 0.1 in cpu, joystick, gpu and joystick-gpu (docs/gait.md "Exploration
     # noise" and "The gpu preset", docs/joystick.md).
-    jg = cfg.preset("joystick-gpu").ppo
+    jg = preset("joystick-gpu").ppo
     assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.1)
     assert (jg.num_envs, jg.std_max_final, jg.total_steps) == (4096, 0.1, 45_056_000)
     assert j.total_steps == 2_519_040

@@ -15,6 +15,7 @@ from quadjax.deploy import joystick, teleop
 from quadjax.deploy.load import env_layout_json
 from quadjax.deploy.numpy_policy import NumpyPolicy
 from quadjax.env.config import CommandConfig
+from quadjax.presets import preset
 
 COMMANDS = CommandConfig(enabled=True)
 
@@ -38,7 +39,7 @@ def _save_policy(config: cfg.RunConfig, path):
 @pytest.fixture(scope="module")
 def tiny_policy(tmp_path_factory):
     """A joystick-preset policy (random, tiny) whose episodes last 1 s."""
-    config = cfg.preset("joystick")
+    config = preset("joystick")
     config = dataclasses.replace(config, env=dataclasses.replace(config.env, episode_length=50))
     return _save_policy(config, tmp_path_factory.mktemp("joystick") / "tiny.npz")
 
@@ -88,7 +89,7 @@ def test_bad_command_flags_exit_2_with_one_line(argv, tmp_path, capsys):
 
 
 def test_a_policy_without_commands_is_refused(tmp_path, capsys):
-    path = _save_policy(cfg.preset("cpu"), tmp_path / "walker.npz")
+    path = _save_policy(preset("cpu"), tmp_path / "walker.npz")
     assert eval_cli.main([str(path), "--command", "1,0,0"]) == 2
     assert "not trained with velocity commands" in capsys.readouterr().err
 

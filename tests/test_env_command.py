@@ -9,9 +9,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from quadjax import config as cfg
 from quadjax.env import command
 from quadjax.env.config import CommandConfig, EnvConfig
+from quadjax.presets import preset
 
 CONFIG = CommandConfig(enabled=True, zero_share=0.25)
 
@@ -154,21 +154,21 @@ def test_bad_command_configs_are_refused():
 
 def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_them():
     for name in ("joystick", "joystick-gpu"):
-        env = cfg.preset(name).env
-        assert env.command.enabled and env.obs_extras == cfg.preset("cpu").env.obs_extras
+        env = preset(name).env
+        assert env.command.enabled and env.obs_extras == preset("cpu").env.obs_extras
         assert env.command.vx_range[0] <= -0.6 and env.command.vx_range[1] >= 1.5
         assert env.command.vy_range == (-0.5, 0.5) and env.command.wz_range == (-1.0, 1.0)
         r = env.reward
         assert r.velocity_weight == r.heading_weight == r.lateral_velocity_weight == 0.0
         assert r.lateral_speed_weight == r.heading_angle_weight == 0.0  # the linear ones too
-    gpu, cpu = cfg.preset("joystick-gpu").env, cfg.preset("joystick").env
-    assert gpu.randomize == cfg.preset("gpu").env.randomize  # the margins, on the GPU
-    assert gpu.reward.torque_headroom_weight == cfg.preset("gpu").env.reward.torque_headroom_weight
+    gpu, cpu = preset("joystick-gpu").env, preset("joystick").env
+    assert gpu.randomize == preset("gpu").env.randomize  # the margins, on the GPU
+    assert gpu.reward.torque_headroom_weight == preset("gpu").env.reward.torque_headroom_weight
     assert cpu.randomize.motor_strength_range == (1.0, 1.0) and cpu.action_latency_max == 1
     assert cpu.randomize.payload_mass_range == (0.0, 0.0) and cpu.reward.torque_headroom_weight == 0
     assert cpu.randomize.enabled and cpu.randomize.ground_friction_range == (0.4, 1.2)  # Table 2
     assert cpu.command.progress_weight == 0.5 and cpu.command.linear_sigma == 0.5
     assert cpu.command.zero_share == gpu.command.zero_share == 0.3
     assert gpu.command.standing_weight == 0.5 and cpu.command.standing_weight == 0.0
-    assert cfg.preset("joystick-gpu").ppo.num_envs == 4096
-    assert not cfg.preset("paper").env.command.enabled and not cfg.preset("cpu").env.command.enabled
+    assert preset("joystick-gpu").ppo.num_envs == 4096
+    assert not preset("paper").env.command.enabled and not preset("cpu").env.command.enabled

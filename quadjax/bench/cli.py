@@ -18,7 +18,7 @@ from typing import Any
 
 import jax
 
-from quadjax import config as run_config
+from quadjax import presets
 from quadjax.bench.measure import (
     Geometry,
     compile_raw_and_trainer,
@@ -186,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    env = SpotEnv(run_config.gpu().env)
+    env = SpotEnv(presets.gpu().env)
     opt = env.mj_model.opt
     result: dict[str, Any] = {
         "device": device.device_kind, "platform": device.platform,

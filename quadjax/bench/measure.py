@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from quadjax import config as run_config
+from quadjax import presets
 from quadjax.ppo.config import PPOConfig
 from quadjax.ppo.train import make_train
 
@@ -53,7 +53,7 @@ class Geometry:
         if self.iterations < 1:
             raise ValueError(f"iterations must be >= 1, got {self.iterations}")
         ppo = dataclasses.replace(
-            base or run_config.gpu().ppo,
+            base or presets.gpu().ppo,
             num_envs=self.num_envs,
             unroll_length=self.unroll_length,
             minibatch_size=self.num_envs * self.unroll_length // self.num_minibatches,

@@ -11,6 +11,7 @@ import jax
 import numpy as np
 
 from quadjax import config as run_config
+from quadjax import presets
 from quadjax.bench.measure import (
     Geometry,
     Timer,
@@ -105,7 +106,7 @@ def bench_paper(env: Any, num_seeds: int, max_iterations: int | None = None) -> 
     With ``max_iterations`` below the preset's count the run stops there and ``projected_wall_s``
     scales the measured run time to all iterations (they all have the same shapes and work).
     """
-    ppo = run_config.paper().ppo
+    ppo = presets.paper().ppo
     t0 = time.perf_counter()
     t = make_train(env, ppo, num_seeds=num_seeds)
     state = jax.block_until_ready(t.init(jax.random.PRNGKey(0)))

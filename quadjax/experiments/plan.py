@@ -23,7 +23,7 @@ class Scale:
 
     name: str
     preset: str
-    """Trainer preset (``quadjax.config.PRESETS``)."""
+    """Trainer preset (``quadjax.presets.PRESETS``)."""
     train_flags: tuple[str, ...]
     """Extra ``quadjax.train`` flags applied to every run of this scale."""
     num_seeds: int

@@ -18,7 +18,8 @@ from typing import Any
 
 import optuna
 
-from quadjax.config import ConfigError, RunConfig, merge, nest, preset
+from quadjax.config import ConfigError, RunConfig, merge, nest
+from quadjax.presets import preset
 from quadjax.sweep import report
 from quadjax.sweep.space import ObjectiveConfig, SearchSpace, parse_fixed
 from quadjax.sweep.study import (
