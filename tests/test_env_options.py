@@ -31,7 +31,10 @@ def env():
 
 @pytest.fixture(scope="module")
 def step(env):
-    return jax.jit(env.step)
+    compiled = jax.jit(env.step)
+    # One signature for every test: a weak-typed action (jnp.full(12, 0.5)) next to a float32 one
+    # (jnp.ones(12)) would compile the step twice.
+    return lambda state, action: compiled(state, jnp.asarray(action, jnp.float32))
 
 
 @pytest.fixture(scope="module")
