@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import Any
 
 from quadjax.config import ConfigError, LoopConfig, RunConfig
 from quadjax.env.config import EnvConfig
@@ -94,17 +95,18 @@ def gpu() -> RunConfig:
                      loop=LoopConfig(checkpoint_every=50, log_every=10))  # fmt: skip
 
 
-def joystick_env(env: EnvConfig) -> EnvConfig:
+def joystick_env(env: EnvConfig, **command: Any) -> EnvConfig:
     """Velocity commands over ``env`` (docs/joystick.md): commands on (the ``CommandConfig``
     ranges: v_x ∈ [−0.6, 1.5], v_y ∈ [−0.5, 0.5] m/s, ω_z ∈ [−1, 1] rad/s, 15 % zero, a new one
-    every 5 s) and the walker terms that fight a command off: the forward-velocity term, the
-    heading and the lateral penalties (quadratic and linear)."""
+    every 5 s; ``command`` overrides any of its fields) and the walker terms that fight a command
+    off: the forward-velocity term, the heading and the lateral penalties (quadratic and
+    linear)."""
     rew = dataclasses.replace(
         env.reward, velocity_weight=0.0, velocity_target=0.0, heading_weight=0.0,
         lateral_velocity_weight=0.0, lateral_speed_weight=0.0, heading_angle_weight=0.0,
     )  # fmt: skip
-    command = dataclasses.replace(env.command, enabled=True)
-    return dataclasses.replace(env, reward=rew, command=command)
+    commands = dataclasses.replace(env.command, enabled=True, **command)
+    return dataclasses.replace(env, reward=rew, command=commands)
 
 
 def joystick() -> RunConfig:
@@ -115,12 +117,11 @@ def joystick() -> RunConfig:
     kernels σ = 0.5, the progress term (weight 0.5), 30 % zero commands, and σ's upper bound
     falling from 0.4 to 0.1 over the run (``std_max_final``; docs/joystick.md, the ninth run)."""
     config = cpu()
-    env = joystick_env(walker_env())
-    command = dataclasses.replace(
-        env.command, linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5, zero_share=0.3
+    env = joystick_env(
+        walker_env(), linear_sigma=0.5, angular_sigma=0.5, progress_weight=0.5, zero_share=0.3
     )
     ppo = dataclasses.replace(config.ppo, total_steps=2_519_040, std_max_final=0.1, **CPU_64X64)
-    return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
+    return dataclasses.replace(config, env=env, ppo=ppo)
 
 
 def joystick_gpu() -> RunConfig:
@@ -129,10 +130,9 @@ def joystick_gpu() -> RunConfig:
     told to stand), 45 M steps (550 iterations): three seeds in 7 min 15 s on one H200
     (docs/joystick.md)."""
     config = gpu()
-    env = joystick_env(config.env)
-    command = dataclasses.replace(env.command, zero_share=0.3, standing_weight=0.5)
+    env = joystick_env(config.env, zero_share=0.3, standing_weight=0.5)
     ppo = dataclasses.replace(config.ppo, total_steps=45_056_000)
-    return dataclasses.replace(config, env=dataclasses.replace(env, command=command), ppo=ppo)
+    return dataclasses.replace(config, env=env, ppo=ppo)
 
 
 def smoke() -> RunConfig:
