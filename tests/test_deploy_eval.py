@@ -49,6 +49,7 @@ def test_episode_metrics_by_hand():
     heights = [0.30, 0.40, 0.41, 0.39, 0.42, 0.40]  # t = 0.5 … 3.0 s; settled: t > 2 s
     for k, h in enumerate(heights):
         info = {"com_height_m": h, "cog_dev_in": abs(h - nominal) / INCH,
+                "cog_offset_in": (h - nominal) / INCH,
                 "forward_velocity": 0.1 * k, "abs_torque_nm": np.full(12, float(k)),
                 "torque_limit_nm": np.full(12, 45.0),
                 "base_pos_m": np.array([0.2 * (k + 1), 0.0, 0.4]),
@@ -61,6 +62,7 @@ def test_episode_metrics_by_hand():
     assert m["cog_osc_in"] == pytest.approx(0.02 / INCH)
     assert m["cog_std_in"] == pytest.approx(np.std(settled) / INCH)
     assert m["cog_dev_in"] == pytest.approx(np.mean(np.abs(np.array(heights) - nominal)) / INCH)
+    assert m["cog_offset_in"] == pytest.approx((np.mean(heights) - nominal) / INCH)  # −0.013 m
     assert m["forward_velocity"] == pytest.approx(0.25)
     assert m["distance_m"] == pytest.approx(1.2 - 0.05)
     assert m["reward_mean"] == pytest.approx(2.5) and m["return"] == pytest.approx(15.0)

@@ -31,6 +31,7 @@ def trace_of(steps, pos=None, yaw=None, vel=None, height=None, foot_speed=None, 
         info = {
             "com_height_m": height(k) if height else 0.5,
             "cog_dev_in": 0.0,
+            "cog_offset_in": 0.0,
             "forward_velocity": vel(k)[0] if vel else 0.0,
             "abs_torque_nm": np.zeros(12),
             "torque_limit_nm": np.full(12, 45.0),

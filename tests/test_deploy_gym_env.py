@@ -69,6 +69,8 @@ def test_step_info_and_truncation(env):
                                    + info["reward/torque"], abs=1e-5)  # fmt: skip
     # Standing at home: COM near the standing height, almost the full CoG reward.
     assert info["cog_dev_in"] < 0.5 and info["time_s"] == pytest.approx(20 * 0.02)
+    # The signed offset is the reward's ΔCoG with its sign (float32 there, float64 here).
+    assert abs(info["cog_offset_in"]) == pytest.approx(info["cog_dev_in"], abs=1e-3)
 
 
 def test_fall_terminates(env):

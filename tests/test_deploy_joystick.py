@@ -111,10 +111,15 @@ def test_tracking_figures_of_a_hand_made_series():
     error[3] = [0.3, 0.0, 0.0]  # segment 0, settled
     error[4] = [5.0, 5.0, 5.0]  # segment 1 at 1.25 s: inside the settle, left out
     error[6], error[7] = [0.2, -0.1, 0.3], [0.2, 0.1, -0.3]
+    offset = np.array([0.1, 0.3, 0.2, 0.2, -0.4, 0.0, 0.2, -0.2])  # every sample counts
     series = {"time_s": t, "segment": segment, "command": command, "velocity": command - error,
-              "base_xy": np.stack([0.1 * t, 0.0 * t], axis=1)}  # fmt: skip
+              "base_xy": np.stack([0.1 * t, 0.0 * t], axis=1), "cog_offset_in": offset,
+              "cog_dev_in": np.abs(offset)}  # fmt: skip
     out = joystick.tracking_figures(series, schedule, fell=True, ctrl_dt=dt)
     seg0, seg1, seg2 = out["segments"]
+    assert seg0["cog_dev_in"] == pytest.approx(0.2) and seg0["cog_offset_in"] == pytest.approx(0.2)
+    assert seg1["cog_dev_in"] == pytest.approx(0.2) and seg1["cog_offset_in"] == pytest.approx(-0.1)
+    assert seg2["cog_dev_in"] is None and seg2["cog_offset_in"] is None
     assert seg0["rms_vx"] == pytest.approx(np.sqrt(0.09 / 2)) and seg0["rms_wz"] == 0.0
     assert seg0["stand_drift_m"] == pytest.approx(0.1 * (1.0 - 0.75)) and not seg0["fell"]
     assert (seg1["rms_vx"], seg1["rms_vy"]) == (pytest.approx(0.2), pytest.approx(0.1))

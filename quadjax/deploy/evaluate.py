@@ -14,6 +14,8 @@ cog_osc_in          max − min of the whole-body COM height over the settled sa
 cog_std_in          population std of the same samples, in
 cog_osc_stride_in   mean over whole 1 s windows of the settled samples of max − min COM height, in
 cog_dev_in          mean |COM height − standing COM height| over all steps (the reward's ΔCoG), in
+cog_offset_in       mean COM height − standing COM height over all steps, in, signed (+ = standing
+                    taller than the reference, − = crouching): the sign of ``cog_dev_in``
 com_vz_rms          RMS of the COM's vertical velocity (differences of settled heights), m/s
 forward_velocity    mean over steps of the base's world-x velocity (the reward's v), m/s
 ground_speed        mean over settled samples of the base's horizontal speed |(v_x, v_y)|, m/s
@@ -66,14 +68,15 @@ SAT_FRACTION = 0.98
 
 EPISODE_KEYS: tuple[str, ...] = (
     "seed", "steps", "duration_s", "fell", "cog_osc_in", "cog_std_in", "cog_dev_in",
-    "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
+    "cog_offset_in", "forward_velocity", "distance_m", "reward_mean", "return", "torque_mean_nm",
     "cog_osc_stride_in", "com_vz_rms", "ground_speed", "lateral_drift_m", "heading_drift_deg",
     "foot_slip", "torque_var_nm2", "torque_sat", "torque_sat_max", "torque_sat_joint",
     "torque_p99", "torque_p99_max",
 )  # fmt: skip
 _TORQUE_KEYS = ("torque_sat", "torque_sat_max", "torque_sat_joint", "torque_p99", "torque_p99_max")
 _CORE_KEYS = (
-    "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "forward_velocity", "distance_m",
+    "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "cog_offset_in", "forward_velocity",
+    "distance_m",
     "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms", "ground_speed",
     "lateral_drift_m", "heading_drift_deg", "foot_slip", "torque_var_nm2",
 )  # fmt: skip
@@ -95,6 +98,7 @@ class Trace:
 
     com_height_m: list[float] = dataclasses.field(default_factory=list)
     cog_dev_in: list[float] = dataclasses.field(default_factory=list)
+    cog_offset_in: list[float] = dataclasses.field(default_factory=list)
     forward_velocity: list[float] = dataclasses.field(default_factory=list)
     reward: list[float] = dataclasses.field(default_factory=list)
     abs_torque_nm: list[np.ndarray] = dataclasses.field(default_factory=list)
@@ -109,6 +113,7 @@ class Trace:
     def add(self, reward: float, info: dict[str, Any]) -> None:
         self.com_height_m.append(info["com_height_m"])
         self.cog_dev_in.append(info["cog_dev_in"])
+        self.cog_offset_in.append(info["cog_offset_in"])
         self.forward_velocity.append(info["forward_velocity"])
         self.reward.append(reward)
         self.abs_torque_nm.append(np.asarray(info["abs_torque_nm"]))
@@ -175,6 +180,7 @@ def episode_metrics(
         "cog_osc_in": osc,
         "cog_std_in": std,
         "cog_dev_in": _mean(trace.cog_dev_in),
+        "cog_offset_in": _mean(trace.cog_offset_in),
         "forward_velocity": _mean(trace.forward_velocity),
         "distance_m": (trace.base_x_m[-1] - start_x_m) if steps else 0.0,
         "reward_mean": _mean(trace.reward),

@@ -80,14 +80,15 @@ class SpotGymEnv(gymnasium.Env):
     """Gymnasium API over ``mujoco.MjModel`` / ``MjData``; one env, float32 observations [48].
 
     ``step`` returns ``info`` with every per-step metric of the MJX env (``reward/<term>``,
-    ``cog_dev_in``, ``forward_velocity``, ``torque_term``) and ``com_height_m`` (whole-body COM
-    z, m), ``base_pos_m`` ([3] base origin, world), ``base_quat`` ([4] base orientation, wxyz),
-    ``base_vel_m_s`` ([3] base origin velocity, world), ``abs_torque_nm`` ([12] |actuator
-    force|), ``torque_limit_nm`` ([12] the actuators' force limits, motor strength included),
-    ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed
-    of each foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the
-    step's last substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the
-    action that drove this step, after the latency queue) and ``time_s``. Feet are in
+    ``cog_dev_in``, ``forward_velocity``, ``torque_term``) and ``com_height_m`` (whole-body COM z,
+    m), ``cog_offset_in`` (COM height − the reward's standing COM height, in, signed),
+    ``base_pos_m`` ([3] base origin, world), ``base_quat`` ([4] base orientation, wxyz),
+    ``base_vel_m_s`` ([3] base origin velocity, world), ``abs_torque_nm`` ([12] |actuator force|),
+    ``torque_limit_nm`` ([12] the actuators' force limits, motor strength included),
+    ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed of each
+    foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the step's last
+    substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the action that
+    drove this step, after the latency queue) and ``time_s``. Feet are in
     ``LEG_NAMES`` order. With commands on, also ``command`` ([3] the command this step answered),
     ``velocity_heading`` ([2] base v_x, v_y in the heading frame, m/s), ``yaw_rate`` (rad/s) and
     the tracking metrics (``reward/tracking_*``, ``tracking_*_error``).
@@ -344,6 +345,7 @@ class SpotGymEnv(gymnasium.Env):
         terminated = fallen or diverged
         truncated = self._step_count >= self.episode_steps and not terminated
         info = {**metrics, **self._info(), "action_applied": applied, "diverged": diverged}
+        info["cog_offset_in"] = (info["com_height_m"] - float(self.params.com_height)) / reward.INCH
         if self.config.command.enabled:
             info["command"] = command.copy()
             info["velocity_heading"] = np.array(

@@ -14,6 +14,9 @@ rms_wz             the same for the yaw rate about world z, rad/s
 fell               the episode fell during the segment (later segments: ``reached`` false)
 stand_drift_m      zero-command segments: horizontal distance the base moved from the first
                    settled sample to the segment's end, m (None for moving segments)
+cog_dev_in         per segment: mean |COM height − standing COM height| over all of the
+                   segment's samples, in (the episode's ``cog_dev_in``, split by segment)
+cog_offset_in      per segment: the same, signed (+ = taller than the reference), in
 =================  ========================================================================
 
 "overall" pools the settled samples of every segment reached; its ``stand_drift_m`` is the
@@ -136,14 +139,14 @@ def drive(
     """One deterministic episode of at most ``seconds``, the command from ``source(t)`` before
     every step (``env.set_command``). Returns ``({"seed", **episode_metrics}, series)``: series
     are per step ``time_s``, ``segment``, ``command`` [n, 3], ``velocity`` [n, 3] (v_x, v_y
-    heading frame, ω_z) and ``base_xy`` [n, 2]."""
+    heading frame, ω_z), ``base_xy`` [n, 2], ``cog_dev_in`` and ``cog_offset_in``."""
     env.episode_steps = max(1, round(seconds / env.config.ctrl_dt))
     obs, info = env.reset(seed=seed, options=options)
     start = {"start_x_m": float(info["base_pos_m"][0]), "start_y_m": float(info["base_pos_m"][1]),
              "start_yaw_rad": float(gait.yaw(info["base_quat"]))}  # fmt: skip
     trace, fell, k, dt = ev.Trace(), False, 0, env.config.ctrl_dt
     rows: dict[str, list] = {"time_s": [], "segment": [], "command": [], "velocity": [],
-                             "base_xy": []}  # fmt: skip
+                             "base_xy": [], "cog_dev_in": [], "cog_offset_in": []}  # fmt: skip
     current = None
     if on_step:
         on_step(0)
@@ -159,6 +162,8 @@ def drive(
         rows["command"].append(info["command"])
         rows["velocity"].append([*info["velocity_heading"], info["yaw_rate"]])
         rows["base_xy"].append(info["base_pos_m"][:2])
+        rows["cog_dev_in"].append(info["cog_dev_in"])
+        rows["cog_offset_in"].append(info["cog_offset_in"])
         if on_step:
             on_step(k)
         if terminated or truncated:
@@ -208,6 +213,8 @@ def tracking_figures(
         settled = mine & (series["time_s"] - starts[i] > SETTLE_S + 1e-9)
         settled_all |= settled
         row.update(_rms(err[settled]))
+        for key in ("cog_dev_in", "cog_offset_in"):
+            row[key] = float(np.mean(series[key][mine])) if mine.any() else None
         row["stand_drift_m"] = None
         if not any(seg.command) and settled.any():
             xy = series["base_xy"][settled]
@@ -242,7 +249,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         reached = [r["segments"][i] for r in results if r["segments"][i]["reached"]]
         row = {"segment": i, "seconds": seg["seconds"], "command": seg["command"],
                "episodes": len(reached), "falls": sum(s["fell"] for s in reached)}  # fmt: skip
-        for key in keys:
+        for key in (*keys, "cog_dev_in", "cog_offset_in"):
             values = [s[key] for s in reached if s[key] is not None]
             row[key] = float(np.mean(values)) if values else None
         segments.append(row)
@@ -281,6 +288,7 @@ _TABLE = (
     ("command", "command (vx vy wz)", ""), ("episodes", "episodes", "d"),
     ("falls", "falls", "d"), ("rms_vx", "rms_vx m/s", ".3f"), ("rms_vy", "rms_vy m/s", ".3f"),
     ("rms_wz", "rms_wz rad/s", ".3f"), ("stand_drift_m", "stand_drift_m", ".3f"),
+    ("cog_dev_in", "cog_dev_in", ".3f"), ("cog_offset_in", "cog_offset_in", "+.3f"),
 )  # fmt: skip
 
 
