@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from quadjax.env import EnvConfig, SpotEnv
+from quadjax.env import EnvConfig, SpotEnv, physics
 from quadjax.env import obs as obs_lib
 from quadjax.env.brax_env import BraxSpotEnv
 from quadjax.env.config import CommandConfig, RandomizeConfig, RewardConfig
@@ -75,14 +75,20 @@ def test_zero_latency_applies_the_action_now(env, step, start):
 def test_pushes_kick_the_base_horizontally(env):
     qvel = jnp.zeros(env.mj_model.nv)
     dof = env.index.root_dof_adr
-    kicked = [env._push(qvel, jnp.asarray(1), jax.random.PRNGKey(k)) for k in range(20)]
+    cfg = env.config
+
+    def push(step, key):  # the step's own call (quadjax/env/spot.py)
+        return physics.push_kick(qvel, jnp.asarray(step), key, cfg.push_velocity,
+                                 cfg.push_interval_steps, dof)  # fmt: skip
+
+    kicked = [push(1, jax.random.PRNGKey(k)) for k in range(20)]
     speeds = [float(jnp.linalg.norm(q[dof : dof + 2])) for q in kicked]
     assert 0 < max(speeds) <= 0.5 + 1e-6 and len(set(speeds)) > 1
     for q in kicked:  # only the base's horizontal velocity changes
         np.testing.assert_array_equal(q[dof + 2 :], 0.0)
     directions = np.array([np.arctan2(q[dof + 1], q[dof]) for q in kicked])
     assert (directions > 0).any() and (directions < 0).any()  # from any direction
-    np.testing.assert_array_equal(env._push(qvel, jnp.asarray(0), jax.random.PRNGKey(0)), 0.0)
+    np.testing.assert_array_equal(push(0, jax.random.PRNGKey(0)), 0.0)
 
 
 def test_action_rate_and_heading_terms_enter_the_reward(env, step, start):

@@ -13,23 +13,18 @@ exactly that, so the plain-MuJoCo evaluation (``mj_step`` × n, then read ``MjDa
 from __future__ import annotations
 
 from pathlib import Path
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import struct
 from mujoco import mjx
 
 from quadjax.env import command as command_lib
 from quadjax.env import obs as obs_lib
-from quadjax.env import randomize, reward
+from quadjax.env import physics, randomize, reward
 from quadjax.env.config import EnvConfig
+from quadjax.env.state import EnvState, Start
 from quadjax.model import spot as spot_model
-
-_STATE_FIELDS = ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart")
-"""The ``mjx.Data`` fields a forward pass reads (it recomputes all others); an auto-reset swaps
-only these, then forwards."""
 
 METRIC_NAMES: tuple[str, ...] = (
     *(f"reward/{term}" for term in reward.TERMS),
@@ -37,51 +32,6 @@ METRIC_NAMES: tuple[str, ...] = (
     "forward_velocity",
     "torque_term",
 )
-
-
-@struct.dataclass
-class EnvState:
-    """State of one environment (leading batch axes when vmapped)."""
-
-    data: mjx.Data
-    """Physics state (after ``step``: forwarded, so derived fields match ``qpos`` / ``qvel``)."""
-    obs: jax.Array
-    """[obs_size] observation to act on next (after any auto-reset); 48 without extras."""
-    next_obs: jax.Array
-    """[obs_size] true successor observation of the last transition (before auto-reset)."""
-    reward: jax.Array
-    """[] reward of the last transition."""
-    terminated: jax.Array
-    """[] float 1.0 if the last transition ended in a fall."""
-    truncated: jax.Array
-    """[] float 1.0 if the last transition hit the time limit without a fall."""
-    metrics: dict[str, jax.Array]
-    """Per-step values of ``SpotEnv.metric_names`` (``METRIC_NAMES`` plus enabled shaping)."""
-    step: jax.Array
-    """[] int32, control steps since the episode's reset."""
-    params: randomize.DomainParams
-    """This episode's randomized physics."""
-    key: jax.Array
-    """PRNG key for this environment's future draws."""
-    action_history: jax.Array
-    """[H, 12] the policy's last H actions, newest first (H = max(1, action_latency_max); zeros
-    after a reset): row 0 is the previous action."""
-    latency: jax.Array
-    """[] int32 this episode's action latency, control steps."""
-    start: Start | None = None
-    """``reset_mode="cached"``: the start the next episode of this environment begins from."""
-    command: jax.Array | None = None
-    """[3] velocity command (v_x, v_y, ω_z) the next action answers, with commands on
-    (``quadjax.env.command``); None otherwise."""
-
-
-class Start(NamedTuple):
-    """A drawn and forwarded episode start (``reset_mode="cached"``)."""
-
-    qpos: jax.Array
-    qvel: jax.Array
-    obs: jax.Array
-    params: randomize.DomainParams
 
 
 class SpotEnv:
@@ -301,19 +251,10 @@ class SpotEnv:
     # ---------------------------------------------------------------- one control step
 
     def _step(self, state: EnvState, action: jax.Array, auto_reset: bool) -> EnvState:
-        """Substeps, reward, termination and (optionally) auto-reset.
-
-        ``n`` substeps are ``n`` × (forward, integrate), as ``mjx.step``. The transition is read
-        from the state they leave (``_Snapshot``: positions and velocities current, sensors,
-        actuator forces and COM from the last substep's forward pass, as after ``mj_step``). With
-        auto-reset the loop runs one more forward: where the episode ended, the MJX state fields
-        are first swapped for a fresh episode's, and that forward yields the new episode's first
-        observation. Folding it into the loop keeps a single forward pass in the compiled graph,
-        whose size dominates compile time.
-        """
+        """Substeps (``_advance``), reward (``_reward``), termination, optional auto-reset."""
         keys = jax.random.split(state.key, 5)
         key_obs, key_reset_obs, key_params, key_pose, key_next = keys
-        cfg, idx, n = self.config, self.index, self.config.n_substeps
+        cfg, idx = self.config, self.index
         step_count = state.step + 1
         # Draws of the options beyond the paper come from key_next, only when they are on, so the
         # paper's random stream is unchanged.
@@ -329,86 +270,18 @@ class SpotEnv:
             applied = queue[state.latency]
         history = jnp.concatenate([action[None], state.action_history[:-1]])
 
-        def record(data: mjx.Data) -> _Snapshot:
-            finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
-            terminated = self.is_fallen(data.qpos) | ~finite
-            truncated = (step_count >= cfg.episode_length) & ~terminated
-            return _Snapshot(
-                qpos=data.qpos,
-                qvel=data.qvel,
-                actuator_force=data.actuator_force,
-                sensordata=data.sensordata,
-                com_height=data.subtree_com[idx.base_body_id, 2],
-                finite=finite,
-                terminated=terminated,
-                truncated=truncated,
-            )
-
         data = state.data.replace(ctrl=self.action_to_ctrl(applied))
         if cfg.push_velocity:
-            data = data.replace(qvel=self._push(data.qvel, state.step, key_push))
+            qvel = physics.push_kick(data.qvel, state.step, key_push, cfg.push_velocity,
+                                     cfg.push_interval_steps, idx.root_dof_adr)  # fmt: skip
+            data = data.replace(qvel=qvel)
         cached = auto_reset and cfg.reset_mode == "cached"
-        if auto_reset and not cached:
-            fresh_params = randomize.draw(key_params, cfg.randomize, self.targets)
-            fresh_data = self._initial_data(key_pose)
-
-            def end_of_transition(carry):
-                data, params, _ = carry
-                snap = record(data)
-                done = snap.terminated | snap.truncated
-                data, params = _restart(done, fresh_data, fresh_params, data, params)
-                return data, params, snap
-
-            def substep(k, carry):
-                # k is the loop counter, unbatched under vmap, so both conds stay real branches.
-                carry = jax.lax.cond(k == n, end_of_transition, lambda c: c, carry)
-                data, params, snap = carry
-                model = self.physics_model(params)
-                data = mjx.forward(model, data)
-                data = jax.lax.cond(k < n, lambda d: _integrate(model, d), lambda d: d, data)
-                return data, params, snap
-
-            snap0 = jax.eval_shape(record, data)
-            snap0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), snap0)
-            data, params, snap = jax.lax.fori_loop(0, n + 1, substep, (data, state.params, snap0))
-        else:
-            model = self.physics_model(state.params)
-            data = jax.lax.fori_loop(0, n, lambda _, d: mjx.step(model, d), data)
-            params, snap = state.params, record(data)
-            if cached:  # the ended episodes restart from their env's start: no forward pass
-                start = state.start
-                start_data = self._data0.replace(qpos=start.qpos, qvel=start.qvel)
-                done = snap.terminated | snap.truncated
-                data, params = _restart(done, start_data, start.params, data, params)
-
-        rew, metrics = reward.compute_reward(
-            com_height=snap.com_height,
-            nominal_com_height=state.params.com_height,
-            forward_velocity=snap.qvel[idx.root_dof_adr],
-            joint_torque=snap.actuator_force[idx.actuator_ids],
-            torque_limits=self._torque_limits,
-            config=cfg.reward,
+        data, params, snap = self._advance(
+            state, data, step_count, auto_reset and not cached, cached, key_params, key_pose
         )
-        if cfg.reward.shaping_weights:
-            shaping, shaping_metrics = reward.shaping_reward(
-                base_quat=snap.qpos[idx.base_quat],
-                base_velocity=snap.qvel[idx.base_linvel],
-                action=action,
-                last_action=state.action_history[0],
-                terminated=snap.terminated.astype(jnp.float32),
-                config=cfg.reward,
-                joint_torque=snap.actuator_force[idx.actuator_ids],
-                torque_limits=self.torque_limits(state.params),
-            )
-            rew = rew + shaping
-            metrics = {**metrics, **shaping_metrics}
+        rew, metrics = self._reward(state, snap, action)
         command = state.command
-        if commands:  # the reward tracks the command the action answered
-            tracking, tracking_metrics, _, _ = self.command_tracking(
-                state.command, snap.qpos, snap.qvel
-            )
-            rew = rew + tracking
-            metrics = {**metrics, **tracking_metrics}
+        if commands:
             every = cfg.command_resample_steps
             command = command_lib.resample(command, step_count, key_resample, cfg.command, every)
         next_obs = obs_lib.observation_from_arrays(
@@ -449,53 +322,110 @@ class SpotEnv:
             command=command,
         )
 
-    def _push(self, qvel: jax.Array, step: jax.Array, key: jax.Array) -> jax.Array:
-        """``qvel`` [nv] with a horizontal base kick ~ U[0, push_velocity] m/s in a random
-        direction when ``step`` (control steps since reset) is a positive multiple of the push
-        interval; unchanged otherwise."""
-        key_dir, key_mag = jax.random.split(key)
-        angle = jax.random.uniform(key_dir, (), minval=0.0, maxval=2.0 * jnp.pi)
-        speed = jax.random.uniform(key_mag, (), maxval=self.config.push_velocity)
-        every = self.config.push_interval_steps
-        on = (step > 0) & (step % every == 0)
-        kick = jnp.where(on, speed, 0.0) * jnp.stack([jnp.cos(angle), jnp.sin(angle)])
-        dof = self.index.root_dof_adr
-        return qvel.at[dof : dof + 2].add(kick)
+    def _snapshot(self, data: mjx.Data, step_count: jax.Array) -> physics.Snapshot:
+        """The transition read from ``data`` (``step_count``: control steps after it)."""
+        finite = jnp.all(jnp.isfinite(data.qpos)) & jnp.all(jnp.isfinite(data.qvel))
+        terminated = self.is_fallen(data.qpos) | ~finite
+        truncated = (step_count >= self.config.episode_length) & ~terminated
+        return physics.Snapshot(
+            qpos=data.qpos,
+            qvel=data.qvel,
+            actuator_force=data.actuator_force,
+            sensordata=data.sensordata,
+            com_height=data.subtree_com[self.index.base_body_id, 2],
+            finite=finite,
+            terminated=terminated,
+            truncated=truncated,
+        )
 
+    def _advance(
+        self,
+        state: EnvState,
+        data: mjx.Data,
+        step_count: jax.Array,
+        fresh_reset: bool,
+        cached: bool,
+        key_params: jax.Array,
+        key_pose: jax.Array,
+    ) -> tuple[mjx.Data, randomize.DomainParams, physics.Snapshot]:
+        """The substeps of one control step from ``data`` (its controls set): ``(data, params,
+        snapshot)``.
 
-class _Snapshot(NamedTuple):
-    """What a transition's reward, flags and successor observation are computed from."""
+        ``n`` substeps are ``n`` × (forward, integrate), as ``mjx.step``. The transition is read
+        from the state they leave (``physics.Snapshot``: positions and velocities current,
+        sensors, actuator forces and COM from the last substep's forward pass, as after
+        ``mj_step``). With ``fresh_reset`` the loop runs one more forward: where the episode
+        ended, the MJX state fields are first swapped for a fresh episode's (drawn from
+        ``key_params`` and ``key_pose``), and that forward yields the new episode's first
+        observation. Folding it into the loop keeps a single forward pass in the compiled graph,
+        whose size dominates compile time. ``cached``: the ended episodes restart from their
+        env's start instead, without a forward pass.
+        """
+        n = self.config.n_substeps
+        if fresh_reset:
+            fresh_params = randomize.draw(key_params, self.config.randomize, self.targets)
+            fresh_data = self._initial_data(key_pose)
 
-    qpos: jax.Array
-    qvel: jax.Array
-    actuator_force: jax.Array
-    sensordata: jax.Array
-    com_height: jax.Array
-    finite: jax.Array
-    terminated: jax.Array
-    truncated: jax.Array
+            def end_of_transition(carry):
+                data, params, _ = carry
+                snap = self._snapshot(data, step_count)
+                done = snap.terminated | snap.truncated
+                data, params = physics.restart(done, fresh_data, fresh_params, data, params)
+                return data, params, snap
 
+            def substep(k, carry):
+                # k is the loop counter, unbatched under vmap, so both conds stay real branches.
+                carry = jax.lax.cond(k == n, end_of_transition, lambda c: c, carry)
+                data, params, snap = carry
+                model = self.physics_model(params)
+                data = mjx.forward(model, data)
+                data = jax.lax.cond(k < n, lambda d: physics.integrate(model, d), lambda d: d, data)
+                return data, params, snap
 
-def _restart(
-    done: jax.Array,
-    new_data: mjx.Data,
-    new_params: randomize.DomainParams,
-    data: mjx.Data,
-    params: randomize.DomainParams,
-) -> tuple[mjx.Data, randomize.DomainParams]:
-    """``(data, params)`` with the new episode's state fields and physics where ``done``."""
-    pick = lambda new, old: jnp.where(done, new, old)
-    data = data.replace(**{f: pick(getattr(new_data, f), getattr(data, f)) for f in _STATE_FIELDS})
-    return data, jax.tree.map(pick, new_params, params)
+            snap0 = jax.eval_shape(self._snapshot, data, step_count)
+            snap0 = jax.tree.map(lambda x: jnp.zeros(x.shape, x.dtype), snap0)
+            return jax.lax.fori_loop(0, n + 1, substep, (data, state.params, snap0))
+        model = self.physics_model(state.params)
+        data = jax.lax.fori_loop(0, n, lambda _, d: mjx.step(model, d), data)
+        params, snap = state.params, self._snapshot(data, step_count)
+        if cached:
+            start = state.start
+            start_data = self._data0.replace(qpos=start.qpos, qvel=start.qvel)
+            done = snap.terminated | snap.truncated
+            data, params = physics.restart(done, start_data, start.params, data, params)
+        return data, params, snap
 
-
-def _integrate(model: mjx.Model, data: mjx.Data) -> mjx.Data:
-    """The integration half of ``mjx.step`` (``data`` must be forwarded)."""
-    integrator = model.opt.integrator
-    if integrator == mjx.IntegratorType.EULER:
-        return mjx.euler(model, data)
-    if integrator == mjx.IntegratorType.IMPLICITFAST:
-        return mjx.implicit(model, data)
-    if integrator == mjx.IntegratorType.RK4:
-        return mjx.rungekutta4(model, data)
-    raise ValueError(f"integrator {integrator} is not supported (euler, implicitfast or rk4)")
+    def _reward(
+        self, state: EnvState, snap: physics.Snapshot, action: jax.Array
+    ) -> tuple[jax.Array, dict[str, jax.Array]]:
+        """The transition's reward and metrics: the paper's terms, the enabled shaping terms and,
+        with commands on, the tracking of the command the action answered."""
+        cfg, idx = self.config, self.index
+        rew, metrics = reward.compute_reward(
+            com_height=snap.com_height,
+            nominal_com_height=state.params.com_height,
+            forward_velocity=snap.qvel[idx.root_dof_adr],
+            joint_torque=snap.actuator_force[idx.actuator_ids],
+            torque_limits=self._torque_limits,
+            config=cfg.reward,
+        )
+        if cfg.reward.shaping_weights:
+            shaping, shaping_metrics = reward.shaping_reward(
+                base_quat=snap.qpos[idx.base_quat],
+                base_velocity=snap.qvel[idx.base_linvel],
+                action=action,
+                last_action=state.action_history[0],
+                terminated=snap.terminated.astype(jnp.float32),
+                config=cfg.reward,
+                joint_torque=snap.actuator_force[idx.actuator_ids],
+                torque_limits=self.torque_limits(state.params),
+            )
+            rew = rew + shaping
+            metrics = {**metrics, **shaping_metrics}
+        if cfg.command.enabled:
+            tracking, tracking_metrics, _, _ = self.command_tracking(
+                state.command, snap.qpos, snap.qvel
+            )
+            rew = rew + tracking
+            metrics = {**metrics, **tracking_metrics}
+        return rew, metrics
