@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quadjax.experiments import analysis as an
-from quadjax.experiments import evaluation, notebook, plan, reports, runs
+from quadjax.experiments import context, evaluation, notebook, plan, reports, runs
 from quadjax.train import _clean, iteration_rows
 
 # ---------------------------------------------------------------------------------------- ANALYSIS
@@ -156,11 +156,11 @@ def test_tasks_are_balanced_longest_first():
 
 def test_result_json_keeps_number_lists_on_one_line():
     body = {"a": {"values": [1.0, None], "curves": [[1, 2], [3, 4]]}, "rows": [{"x": 1}], "e": {}}
-    text = reports.to_json(body)
+    text = context.to_json(body)
     assert json.loads(text) == body
     assert '"values": [1.0, null]' in text and '"curves": [[1, 2], [3, 4]]' in text
     with pytest.raises(ValueError):
-        reports.to_json({"x": float("nan")})
+        context.to_json({"x": float("nan")})
 
 
 def _metrics_only_run(runs_dir, name, level, metrics=("reward_mean",), seeds=5, iterations=20):
@@ -180,7 +180,7 @@ def test_optimizers_report_adds_table_1_rate_only_when_asked_for(tmp_path):
 
     def report(names):
         status = {n: runs.RunStatus(n, f"runs/{n}", "cmd", "stopped", True) for n in names}
-        ctx = reports.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
+        ctx = context.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
         return reports.optimizers_tasks(ctx), reports.optimizers_report(ctx, {})
 
     tasks, two = report(("adam", "sgd"))
@@ -200,7 +200,7 @@ def test_ablation_report_gives_quadratic_minus_exp_with_an_interval(tmp_path):
     _metrics_only_run(tmp_path, "quadratic", 0.3, metrics=reports.ABLATION_METRICS)
     names = ("adam", "quadratic")
     status = {n: runs.RunStatus(n, f"runs/{n}", "cmd", "stopped", True) for n in names}
-    ctx = reports.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
+    ctx = context.Context(full, tmp_path / "runs", tmp_path / "out", status, {})
     report = reports.ablation_report(ctx, {})
     cog = report["comparison"]["training.cog_dev_in"]
     assert cog["difference"] == pytest.approx(-0.1)  # quadratic − exp

@@ -16,7 +16,7 @@ import sys
 import time
 from pathlib import Path
 
-from quadjax.experiments import deployment, plan, reports, runs
+from quadjax.experiments import context, deployment, plan, reports, runs
 from quadjax.experiments.evaluation import run_tasks
 
 EXPERIMENT_FILES = {
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.experiment == "train":
         return 1 if missing else 0
 
-    ctx = reports.Context(scale, runs_dir, out, status, provenance)
+    ctx = context.Context(scale, runs_dir, out, status, provenance)
     tasks: dict[str, dict] = {}
     for name in experiments:
         for task in EXPERIMENT_FILES[name][1](ctx):
@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     for name in experiments:
         filename, _, report = EXPERIMENT_FILES[name]
         body = report(ctx, results)
-        (out / filename).write_text(reports.to_json(clean_json(body)) + "\n")
+        (out / filename).write_text(context.to_json(clean_json(body)) + "\n")
         log(f"wrote {out / filename}")
     if missing:
         log(f"error: no metrics from run(s) {', '.join(missing)}; see {runs_dir}/<run>.log")

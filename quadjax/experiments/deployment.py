@@ -18,15 +18,9 @@ import numpy as np
 
 from quadjax.experiments import analysis as an
 from quadjax.experiments import evaluation as tasks_lib
+from quadjax.experiments.context import Context, run_block, seed_difference, seed_estimates
 from quadjax.experiments.plan import RUNS
-from quadjax.experiments.reports import (
-    PAPER,
-    Context,
-    run_block,
-    seed_difference,
-    seed_estimates,
-    with_provenance,
-)
+from quadjax.experiments.reports import PAPER, with_provenance
 from quadjax.experiments.runs import Curves
 
 TRANSFER_CHUNK = 25
