@@ -21,7 +21,6 @@ steps of all seeds per second of the jitted call (throughput, compilation exclud
 from __future__ import annotations
 
 import json
-import math
 import os
 import sys
 import time
@@ -29,9 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import jax
-import numpy as np
 
-from quadjax import hosts, provenance, rundir
+from quadjax import hosts, metrics_log, provenance, rundir
 from quadjax.checkpoint import Checkpointer, CheckpointError
 from quadjax.config import (
     ConfigError,
@@ -54,9 +52,6 @@ RESUMABLE = ("ppo.total_steps", "loop.run_dir", "loop.checkpoint_every", "loop.l
 """Fields a ``--resume`` may change; any other differing flag is an error (it would not be the
 same run). The device layout may change: results differ only by float32 summation order."""
 
-PLOT = (("reward_mean", "reward per step"), ("cog_dev_in", "CoG deviation (in)"),
-        ("policy_loss", "policy loss"), ("kl", "approx. KL"))  # fmt: skip
-SEED_SPREAD = ("reward_mean", "episode_return")
 EXIT_WRITE_FAILED = 74
 """Exit code of a run stopped by a failed write (sysexits.h ``EX_IOERR``)."""
 
@@ -95,67 +90,6 @@ def prepare(inv: Invocation) -> tuple[RunConfig, bool]:
     config = merge(stored, nest({**allowed, "loop.run_dir": str(run_dir)}))
     config.validate()
     return config, True
-
-
-# ---------------------------------------------------------------------------------------- LOGGING
-
-
-def _clean(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _clean(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_clean(v) for v in x]
-    return x if math.isfinite(x) else None
-
-
-def _read_rows(path: Path, max_iteration: int | None = None) -> list[dict[str, Any]]:
-    rows = []
-    if path.exists():
-        for line in path.read_text().splitlines():
-            try:
-                row = json.loads(line)
-            except json.JSONDecodeError:  # a line cut by a killed process
-                continue
-            if max_iteration is None or row["iteration"] <= max_iteration:
-                rows.append(row)
-    return rows
-
-
-def plot_metrics(rows: list[dict[str, Any]], path: Path) -> None:
-    """The four-panel figure: reward, CoG deviation, policy loss, KL vs env steps."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from quadjax.figures import save_png
-
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    steps = [r["env_steps"] for r in rows]
-    for ax, (name, label) in zip(axes.flat, PLOT, strict=True):
-        ax.plot(steps, [np.nan if r.get(name) is None else r[name] for r in rows])
-        ax.set_title(label)
-        ax.grid(alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("env steps (per seed)")
-    fig.tight_layout()
-    save_png(fig, path, dpi=100)
-    plt.close(fig)
-
-
-def iteration_rows(metrics: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """Per-iteration rows from a call's metrics ``[n, K]``: seed means (+ std of a few), and for
-    K > 1 ``per_seed``: every metric's K values."""
-    n = next(iter(metrics.values())).shape[0]
-    rows = []
-    for i in range(n):
-        row: dict[str, Any] = {k: float(np.mean(v[i])) for k, v in metrics.items()}
-        if next(iter(metrics.values())).shape[1] > 1:
-            row.update({f"{k}_std": float(np.std(metrics[k][i])) for k in SEED_SPREAD})
-            row["per_seed"] = {k: [float(x) for x in v[i]] for k, v in metrics.items()}
-        row["finite"] = float(np.min(metrics["finite"][i]))
-        rows.append(row)
-    return rows
 
 
 # ---------------------------------------------------------------------------------------- RUN
@@ -199,7 +133,7 @@ def _write_run_files(config: RunConfig, run_dir: Path, resume: bool, start: int)
         stored = None
     if stored is not None and {k: stored.get(k) for k in record} != record:
         stored.setdefault("resumed_with", []).append(record)
-    kept = _read_rows(run_dir / "metrics.jsonl", start)
+    kept = metrics_log.read_rows(run_dir / "metrics.jsonl", start)
     try:
         save_json(config, run_dir / "config.json")
         path.write_text(json.dumps(stored or record, indent=2) + "\n")
@@ -301,11 +235,13 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
                     call_s = time.perf_counter() - t_call
                     sps = ppo.iterations_per_call * per_iter * K / call_s
                     wall = wall_offset + time.perf_counter() - started
-                    for row in iteration_rows(metrics):
+                    for row in metrics_log.iteration_rows(metrics):
                         done += 1
                         row = {"iteration": done, "env_steps": done * per_iter, "wall_s": wall,
                                "sps": sps, **row}  # fmt: skip
-                        out.write(json.dumps({k: _clean(v) for k, v in row.items()}) + "\n")
+                        out.write(
+                            json.dumps({k: metrics_log.clean(v) for k, v in row.items()}) + "\n"
+                        )
                         out.flush()
                         for name, value in row.items():
                             if writer is not None and isinstance(value, int | float):
@@ -341,7 +277,7 @@ def _run(config: RunConfig, env: Any, trainer: Any, resume: bool, lead: bool) ->
         if writer is not None:
             writer.close()
         if lead and failure is None:
-            plot_metrics(_read_rows(rows_path), run_dir / "metrics.png")
+            metrics_log.plot_metrics(metrics_log.read_rows(rows_path), run_dir / "metrics.png")
             outcome = "non-finite" if status else "interrupted" if stopped else "ok"
             summary = {"status": outcome, "iteration": done, "env_steps": done * per_iter,
                        "wall_s": wall_offset + time.perf_counter() - started, "init_s": init_s,

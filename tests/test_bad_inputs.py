@@ -21,6 +21,7 @@ import jax
 import numpy as np
 import pytest
 
+import quadjax.metrics_log
 import quadjax.train
 from quadjax import checkpoint, config, export, rundir
 from quadjax.presets import preset
@@ -303,7 +304,7 @@ def test_write_failure_mid_run_names_the_last_checkpoint(tmp_path, monkeypatch, 
 
 def test_sigint_writes_a_checkpoint_and_resume_continues_exactly(finished, tmp_path, monkeypatch,
                                                                   capfd):  # fmt: skip
-    real_rows, calls = quadjax.train.iteration_rows, []
+    real_rows, calls = quadjax.metrics_log.iteration_rows, []
 
     def rows_then_ctrl_c(metrics):
         calls.append(1)
@@ -311,7 +312,7 @@ def test_sigint_writes_a_checkpoint_and_resume_continues_exactly(finished, tmp_p
             signal.raise_signal(signal.SIGINT)  # Ctrl-C during the second jitted call
         return real_rows(metrics)
 
-    monkeypatch.setattr(quadjax.train, "iteration_rows", rows_then_ctrl_c)
+    monkeypatch.setattr(quadjax.metrics_log, "iteration_rows", rows_then_ctrl_c)
     argv = [*TOY, "--run-dir", str(tmp_path), "--total-steps", str(4 * PER_ITER),
             "--checkpoint-every", "1000"]  # fmt: skip
     capfd.readouterr()
@@ -325,7 +326,7 @@ def test_sigint_writes_a_checkpoint_and_resume_continues_exactly(finished, tmp_p
     assert checkpoint.locate(tmp_path)[1] == 2
     assert signal.getsignal(signal.SIGINT) is handler  # restored
 
-    monkeypatch.setattr(quadjax.train, "iteration_rows", real_rows)
+    monkeypatch.setattr(quadjax.metrics_log, "iteration_rows", real_rows)
     assert main(["--resume", "--run-dir", str(tmp_path)]) == 0
     assert strip_timing(rows(tmp_path)) == strip_timing(rows(finished))
     obs = np.random.default_rng(0).normal(size=(5, 4)).astype(np.float32)

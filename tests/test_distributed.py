@@ -47,7 +47,7 @@ SCRIPT = textwrap.dedent(
     from quadjax.ppo.config import PPOConfig
     from quadjax.ppo.distributed import make_parallel_train
     from quadjax.ppo.toy_env import PointMass
-    from quadjax.train import iteration_rows
+    from quadjax.metrics_log import iteration_rows
 
     assert len(jax.devices()) == 4, jax.devices()
     config = PPOConfig(num_envs=8, unroll_length=16, minibatch_size=64, num_epochs=2,

@@ -11,7 +11,7 @@ import pytest
 
 from quadjax.experiments import analysis as an
 from quadjax.experiments import context, evaluation, notebook, plan, reports, runs
-from quadjax.train import _clean, iteration_rows
+from quadjax.metrics_log import clean, iteration_rows
 
 # ---------------------------------------------------------------------------------------- ANALYSIS
 
@@ -94,7 +94,7 @@ def test_runner_rows_carry_every_seed():
     assert row["reward_mean_std"] == pytest.approx(np.std([1, 2, 6]))
     (single,) = iteration_rows({k: v[:, :1] for k, v in metrics.items()})
     assert "per_seed" not in single
-    assert _clean({"a": [1.0, float("nan")], "b": float("inf")}) == {"a": [1.0, None], "b": None}
+    assert clean({"a": [1.0, float("nan")], "b": float("inf")}) == {"a": [1.0, None], "b": None}
 
 
 def test_curves_from_rows(tmp_path):
