@@ -76,9 +76,8 @@ EPISODE_KEYS: tuple[str, ...] = (
 _TORQUE_KEYS = ("torque_sat", "torque_sat_max", "torque_sat_joint", "torque_p99", "torque_p99_max")
 _CORE_KEYS = (
     "duration_s", "cog_osc_in", "cog_std_in", "cog_dev_in", "cog_offset_in", "forward_velocity",
-    "distance_m",
-    "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms", "ground_speed",
-    "lateral_drift_m", "heading_drift_deg", "foot_slip", "torque_var_nm2",
+    "distance_m", "reward_mean", "return", "torque_mean_nm", "cog_osc_stride_in", "com_vz_rms",
+    "ground_speed", "lateral_drift_m", "heading_drift_deg", "foot_slip", "torque_var_nm2",
 )  # fmt: skip
 _GAIT_KEYS = ("cog_osc_in", "cog_std_in", "cog_osc_stride_in", "torque_var_nm2")
 """Settled gait figures averaged over the surviving episodes (``<key>_fallen``: over the fallen
