@@ -345,7 +345,8 @@ class SpotGymEnv(gymnasium.Env):
         terminated = fallen or diverged
         truncated = self._step_count >= self.episode_steps and not terminated
         info = {**metrics, **self._info(), "action_applied": applied, "diverged": diverged}
-        info["cog_offset_in"] = (info["com_height_m"] - float(self.params.com_height)) / reward.INCH
+        nominal = float(self.params.com_height)
+        info["cog_offset_in"] = reward.cog_offset_in(info["com_height_m"], nominal)
         if self.config.command.enabled:
             info["command"] = command.copy()
             info["velocity_heading"] = np.array(

@@ -39,6 +39,8 @@ from quadjax.deploy import gait, tables
 
 SETTLE_S = 0.5
 """Seconds after every command change that the tracking figures leave out."""
+HEIGHT_KEYS = ("cog_dev_in", "cog_offset_in")
+"""The per-segment COM height figures (over all of a segment's samples)."""
 
 
 class ScheduleError(ValueError):
@@ -146,7 +148,7 @@ def drive(
              "start_yaw_rad": float(gait.yaw(info["base_quat"]))}  # fmt: skip
     trace, fell, k, dt = ev.Trace(), False, 0, env.config.ctrl_dt
     rows: dict[str, list] = {"time_s": [], "segment": [], "command": [], "velocity": [],
-                             "base_xy": [], "cog_dev_in": [], "cog_offset_in": []}  # fmt: skip
+                             "base_xy": []}  # fmt: skip
     current = None
     if on_step:
         on_step(0)
@@ -162,8 +164,6 @@ def drive(
         rows["command"].append(info["command"])
         rows["velocity"].append([*info["velocity_heading"], info["yaw_rate"]])
         rows["base_xy"].append(info["base_pos_m"][:2])
-        rows["cog_dev_in"].append(info["cog_dev_in"])
-        rows["cog_offset_in"].append(info["cog_offset_in"])
         if on_step:
             on_step(k)
         if terminated or truncated:
@@ -172,6 +172,8 @@ def drive(
     metrics = ev.episode_metrics(trace, fell=fell, ctrl_dt=dt, **start)
     series = {name: np.asarray(v, np.float64) for name, v in rows.items()}
     series["segment"] = series["segment"].astype(int)
+    for key in HEIGHT_KEYS:  # recorded by the episode's Trace
+        series[key] = np.asarray(getattr(trace, key), np.float64)
     return {"seed": seed, **metrics}, series
 
 
@@ -213,7 +215,7 @@ def tracking_figures(
         settled = mine & (series["time_s"] - starts[i] > SETTLE_S + 1e-9)
         settled_all |= settled
         row.update(_rms(err[settled]))
-        for key in ("cog_dev_in", "cog_offset_in"):
+        for key in HEIGHT_KEYS:
             row[key] = float(np.mean(series[key][mine])) if mine.any() else None
         row["stand_drift_m"] = None
         if not any(seg.command) and settled.any():
@@ -249,7 +251,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         reached = [r["segments"][i] for r in results if r["segments"][i]["reached"]]
         row = {"segment": i, "seconds": seg["seconds"], "command": seg["command"],
                "episodes": len(reached), "falls": sum(s["fell"] for s in reached)}  # fmt: skip
-        for key in (*keys, "cog_dev_in", "cog_offset_in"):
+        for key in (*keys, *HEIGHT_KEYS):
             values = [s[key] for s in reached if s[key] is not None]
             row[key] = float(np.mean(values)) if values else None
         segments.append(row)

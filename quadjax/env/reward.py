@@ -33,9 +33,15 @@ TERMS: tuple[str, ...] = ("cog", "velocity", "torque")
 """Reward term names; each is logged as ``reward/<term>`` (weighted contribution)."""
 
 
+def cog_offset_in(com_height: Array | float, nominal_com_height: Array | float) -> Array | float:
+    """Signed ΔCoG, inches: COM height − the standing COM height (+ = taller). Plain arithmetic,
+    so host floats stay host floats (the plain-MuJoCo eval) and arrays stay arrays."""
+    return (com_height - nominal_com_height) / INCH
+
+
 def cog_deviation_in(com_height: Array, nominal_com_height: Array | float) -> jax.Array:
     """ΔCoG, inches. ``com_height``: [...] whole-body COM z, m; ``nominal_com_height``: m."""
-    return jnp.abs(jnp.asarray(com_height) - nominal_com_height) / INCH
+    return jnp.abs(cog_offset_in(jnp.asarray(com_height), nominal_com_height))
 
 
 def cog_term(deviation_in: Array, penalty: CogPenalty = "exp") -> jax.Array:
