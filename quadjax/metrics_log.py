@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 from pathlib import Path
@@ -30,11 +31,15 @@ def clean(x: Any) -> Any:
 
 
 def read_rows(path: Path, max_iteration: int | None = None) -> list[dict[str, Any]]:
-    """The rows of a run's ``metrics.jsonl`` up to ``max_iteration`` (all: None; none if the file
-    is missing), skipping a line cut by a killed process."""
+    """The rows of a run's ``metrics.jsonl`` (or a packed ``metrics.jsonl.gz``) up to
+    ``max_iteration`` (all: None; none if the file is missing), skipping a line cut by a killed
+    process."""
     rows = []
-    if path.exists():
-        for line in path.read_text().splitlines():
+    if not path.exists():
+        return rows
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "rt") as f:
+        for line in f:
             try:
                 row = json.loads(line)
             except json.JSONDecodeError:  # a line cut by a killed process

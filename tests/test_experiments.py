@@ -11,7 +11,7 @@ import pytest
 
 from quadjax.experiments import analysis as an
 from quadjax.experiments import context, evaluation, notebook, plan, reports, runs
-from quadjax.metrics_log import clean, iteration_rows
+from quadjax.metrics_log import clean, iteration_rows, read_rows
 
 # ---------------------------------------------------------------------------------------- ANALYSIS
 
@@ -106,7 +106,7 @@ def test_curves_from_rows(tmp_path):
     path = tmp_path / "metrics.jsonl.gz"
     with gzip.open(path, "wt") as f:
         f.write("".join(json.dumps(r) + "\n" for r in rows) + '{"cut')
-    curves = runs.curves_from_rows(runs.read_rows(path))
+    curves = runs.curves_from_rows(read_rows(path))
     assert curves.seeds == 2 and curves.steps.tolist() == [64, 128, 192]
     np.testing.assert_array_equal(curves["reward_mean"], [[1, 2, 3], [2, 4, 6]])
     assert np.isnan(curves["kl"][0]).all() and curves["kl"][1].tolist() == [0.5] * 3

@@ -33,7 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from quadjax.experiments.analysis import trailing_mean
-from quadjax.experiments.runs import Curves, curves_from_rows, read_rows
+from quadjax.experiments.runs import Curves, curves_from_rows
+from quadjax.metrics_log import read_rows
 
 DEFAULT_KEYS = (
     "forward_velocity",

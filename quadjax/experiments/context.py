@@ -20,8 +20,9 @@ from quadjax.config import to_dict
 from quadjax.experiments import analysis as an
 from quadjax.experiments import evaluation as tasks_lib
 from quadjax.experiments.plan import RUNS, Scale
-from quadjax.experiments.runs import Curves, RunStatus, checkpoint_at, checkpoints, read_rows
+from quadjax.experiments.runs import Curves, RunStatus, checkpoint_at, checkpoints
 from quadjax.experiments.runs import curves_from_rows as _curves_from_rows
+from quadjax.metrics_log import read_rows
 
 CURVE_METRICS = (
     "reward_mean",

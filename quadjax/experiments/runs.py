@@ -259,19 +259,6 @@ class Curves:
         return self.values[name]
 
 
-def read_rows(path: Path) -> list[dict[str, Any]]:
-    """The rows of a ``metrics.jsonl`` (or ``.jsonl.gz``), skipping a line cut by a kill."""
-    opener = gzip.open if path.suffix == ".gz" else open
-    rows = []
-    with opener(path, "rt") as f:
-        for line in f:
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
-    return rows
-
-
 def curves_from_rows(rows: list[dict[str, Any]]) -> Curves:
     """Per-seed curves from runner rows (``per_seed`` when K > 1, else the row's own value)."""
     if not rows:
