@@ -147,3 +147,54 @@ def test_quadjax_imports_with_the_host_packages_plus_the_fetched_ones():
     available = gpu_wheels.read_host() | set(script_list()) | {"quadjax"}
     assert "mujoco-mjx" in used and "brax" in used and "alembic" in used
     assert used <= available, sorted(used - available)
+
+
+def _fake_wheel(path: Path, files: dict[str, bytes]) -> None:
+    """A minimal wheel: ``files`` plus a RECORD that lists each with its hash."""
+    import zipfile
+
+    name, version = path.name.split("-")[:2]
+    dist = f"{name}-{version}.dist-info"
+    wheel = b"Wheel-Version: 1.0\nRoot-Is-Purelib: true\nTag: py3-none-any\n"
+    metadata = f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n".encode()
+    files = {**files, f"{dist}/WHEEL": wheel, f"{dist}/METADATA": metadata}
+    record = [f"{name},{gpu_wheels._record_hash(data)},{len(data)}" for name, data in files.items()]
+    with zipfile.ZipFile(path, "w") as z:
+        for name, data in files.items():
+            z.writestr(name, data)
+        z.writestr(f"{dist}/RECORD", "\n".join([*record, f"{dist}/RECORD,,"]) + "\n")
+
+
+def test_lean_drops_the_sweep_and_mjx_test_data_and_the_wheel_still_installs(tmp_path):
+    import zipfile
+
+    src, out = tmp_path / "whl", tmp_path / "lean"
+    src.mkdir()
+    mjx = src / "mujoco_mjx-3.17.0-py3-none-any.whl"
+    _fake_wheel(mjx, {"mujoco/mjx/__init__.py": b"X = 1\n",
+                      "mujoco/mjx/test_data/body.stl": b"\0" * 1000})  # fmt: skip
+    _fake_wheel(src / "optuna-5.1.0-py3-none-any.whl", {"optuna/__init__.py": b""})
+    _fake_wheel(src / "brax-0.14.2-py3-none-any.whl", {"brax/__init__.py": b""})
+    out.mkdir()
+    (out / "stale-0.1-py3-none-any.whl").write_bytes(b"")
+    report = gpu_wheels.lean(src, out)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "brax-0.14.2-py3-none-any.whl", "mujoco_mjx-3.17.0-py3-none-any.whl"]  # fmt: skip
+    assert (out / "brax-0.14.2-py3-none-any.whl").read_bytes() == (
+        src / "brax-0.14.2-py3-none-any.whl").read_bytes()  # fmt: skip
+    assert any("optuna" in line and "left out" in line for line in report)
+    assert any("1 files under mujoco/mjx/test_data/ dropped" in line for line in report)
+    with zipfile.ZipFile(out / mjx.name) as z:
+        names = z.namelist()
+        record = z.read("mujoco_mjx-3.17.0.dist-info/RECORD").decode()
+    assert "mujoco/mjx/__init__.py" in names and not any("test_data" in n for n in names)
+    assert "mujoco/mjx/__init__.py," in record and "test_data" not in record
+    site = tmp_path / "site"
+    proc = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-index", "--no-deps",
+                           "--no-compile", "--target", str(site), str(out / mjx.name)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert (site / "mujoco/mjx/__init__.py").read_text() == "X = 1\n"
+    assert not (site / "mujoco/mjx/test_data").exists()
+    # A set that does not verify against the lock is not made lean.
+    assert gpu_wheels.main(["lean", str(src), str(tmp_path / "lean2")]) == 1

@@ -7,18 +7,24 @@
 #   tools/fetch_gpu_wheels.sh --with imageio-ffmpeg --with pyopengl
 #                                                   also eval --video's mp4 writer and EGL (+71 MB)
 #   tools/fetch_gpu_wheels.sh --list                 the packages, name==version, without network
+#   tools/fetch_gpu_wheels.sh --lean                 then also .whl-lean/ (about 13 MB), the set for
+#                                                   training runs: no sweep stack, MJX without its
+#                                                   test meshes (tools/gpu_wheels.py lean); a device
+#                                                   call that carries .whl-lean/ installs it instead
 # Then copy the project with .whl/ to the host and there: . tools/gpu_env.sh
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 py=${PYTHON:-python3}
 dest=${WHEEL_DIR:-$root/.whl}
 list=false
+lean=false
 with=()
 while (($#)); do
   case $1 in
     --list) list=true ;;
+    --lean) lean=true ;;
     --with) with+=(--with "${2:?--with needs a package name}"); shift ;;
-    *) echo "usage: $0 [--list] [--with NAME]" >&2; exit 2 ;;
+    *) echo "usage: $0 [--list] [--lean] [--with NAME]" >&2; exit 2 ;;
   esac
   shift
 done
@@ -51,3 +57,8 @@ done
   --platform manylinux1_x86_64 --platform any -d "$dest" -r "$req"
 wheels verify "$dest"
 echo "$(wc -l <<<"$pins") wheels in $dest, $(du -sh "$dest" | cut -f1), sha256 as in the lock"
+if $lean; then
+  lean_dir=${LEAN_DIR:-$root/.whl-lean}
+  wheels lean "$dest" "$lean_dir"
+  echo "$(ls "$lean_dir"/*.whl | wc -l) wheels in $lean_dir, $(du -sh "$lean_dir" | cut -f1)"
+fi

@@ -8,14 +8,24 @@ library only: it runs on the networked machine before anything is installed.
     python3 tools/gpu_wheels.py list                  # name==version, one a line
     python3 tools/gpu_wheels.py requirements OUT.txt  # the same with the lock's --hash lines
     python3 tools/gpu_wheels.py verify DIR            # one wheel per package, hashes match
+    python3 tools/gpu_wheels.py lean DIR OUT          # DIR's wheels for training runs (below)
+
+``lean`` copies a verified set for the device calls that carry the tree and the wheels together
+under a size limit: without the sweep's stack (SWEEP: only ``quadjax.sweep`` imports it, and the
+GPU commands of tools/gpu_run.sh run no sweep), and with mujoco-mjx rewritten without
+``mujoco/mjx/test_data/`` (6.5 MB of meshes that only MJX's own tests read; its RECORD lists what
+is left, with their hashes), about 13 MB instead of 25.
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
 import hashlib
 import re
+import shutil
 import sys
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +55,11 @@ OPTIONAL = {
     "imageio-ffmpeg": "mp4 writer of `quadjax.eval --video` (a 68 MB wheel: ffmpeg inside)",
     "pyopengl": "mujoco's EGL / OSMesa rendering, `quadjax.eval --video` only (a 3 MB wheel)",
 }
+
+# Imported by `quadjax.sweep` alone (Optuna and what it pulls in): left out by ``lean``.
+SWEEP = ("optuna", "sqlalchemy", "alembic", "mako", "colorlog")
+# A wheel's folder that nothing outside the package's tests reads: dropped by ``lean``.
+TEST_DATA = {"mujoco-mjx": "mujoco/mjx/test_data/"}
 
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)==([^\s;\\]+)")
 _HASH = re.compile(r"--hash=sha256:([0-9a-f]{64})")
@@ -117,6 +132,45 @@ def verify(directory: Path, wanted: dict[str, tuple[str, frozenset[str]]]) -> li
     return problems
 
 
+def _record_hash(data: bytes) -> str:
+    digest = base64.urlsafe_b64encode(hashlib.sha256(data).digest()).rstrip(b"=")
+    return f"sha256={digest.decode()}"
+
+
+def strip_wheel(src: Path, dest: Path, prefix: str) -> int:
+    """Writes ``src`` to ``dest`` without the members under ``prefix`` (and their RECORD lines);
+    returns how many were dropped."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dest, "w", zipfile.ZIP_DEFLATED) as zout:
+        members = [m for m in zin.infolist() if not m.filename.startswith(prefix)]
+        dropped = len(zin.infolist()) - len(members)
+        for member in members:
+            data = zin.read(member)
+            if member.filename.endswith(".dist-info/RECORD"):
+                lines = data.decode().splitlines()
+                data = ("\n".join(ln for ln in lines if not ln.startswith(prefix)) + "\n").encode()
+            zout.writestr(member, data)
+    return dropped
+
+
+def lean(directory: Path, out: Path) -> list[str]:
+    """Copies ``directory``'s wheels into ``out`` (emptied of wheels first) without SWEEP's, each
+    TEST_DATA folder dropped; returns one line per wheel changed or left out."""
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob("*.whl"):
+        old.unlink()
+    report = []
+    for path in sorted(directory.glob("*.whl")):
+        name = wheel_package(path.name)
+        if name in SWEEP:
+            report.append(f"{path.name}: left out (the sweep's)")
+        elif name in TEST_DATA:
+            dropped = strip_wheel(path, out / path.name, TEST_DATA[name])
+            report.append(f"{path.name}: {dropped} files under {TEST_DATA[name]} dropped")
+        else:
+            shutil.copy2(path, out / path.name)
+    return report
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--lock", type=Path, default=LOCK)
@@ -127,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("list")
     sub.add_parser("requirements").add_argument("out", type=Path)
     sub.add_parser("verify").add_argument("directory", type=Path)
+    lean_parser = sub.add_parser("lean")
+    lean_parser.add_argument("directory", type=Path)
+    lean_parser.add_argument("out", type=Path)
     args = parser.parse_args(argv)
     try:
         wanted = missing(args.lock, args.host, tuple(args.extra))
@@ -138,6 +195,12 @@ def main(argv: list[str] | None = None) -> int:
         lines = [f"{n}=={v} " + " ".join(f"--hash=sha256:{h}" for h in sorted(hs))
                  for n, (v, hs) in wanted.items()]  # fmt: skip
         args.out.write_text("\n".join(lines) + "\n")
+    elif args.command == "lean":
+        if problems := verify(args.directory, wanted):
+            for problem in problems:
+                print(f"error: {problem}", file=sys.stderr)
+            return 1
+        print("\n".join(lean(args.directory, args.out)))
     else:
         problems = verify(args.directory, wanted)
         for problem in problems:
