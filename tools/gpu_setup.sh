@@ -4,12 +4,14 @@
 # PYTHONUNBUFFERED and QUADJAX_COMMIT (kept if set, else the checkout's short HEAD), installs the
 # carried wheels (.whl-lean/ if it holds any, else .whl/; tools/fetch_gpu_wheels.sh, at the lock's
 # versions) into /tmp/site when mujoco is not importable, puts the project on PYTHONPATH, and writes and prints
-# OUT_DIR/card.txt (date, commit, card, jax and mujoco versions). Exits 2 without wheels or mujoco.
+# OUT_DIR/card.txt (date, commit, card, jax and mujoco versions, the wheel folder installed). Exits 2
+# without wheels or mujoco.
 mkdir -p "$1"
 out=$(cd "$1" && pwd)
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 export PYTHONUNBUFFERED=1
 export QUADJAX_COMMIT=${QUADJAX_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}
+wheels="none (mujoco importable)"
 if ! python3 -c "import mujoco.mjx" 2>/dev/null; then
   wheels=.whl; compgen -G ".whl-lean/*.whl" > /dev/null && wheels=.whl-lean
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
@@ -22,5 +24,6 @@ fi
   date -u +"%F %T UTC"; echo "commit $QUADJAX_COMMIT"
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no GPU"
   python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | grep -v "Failed to import"
+  echo "wheels installed: $wheels"
 } > "$out/card.txt"
 cat "$out/card.txt"
