@@ -3,9 +3,9 @@
 # creates OUT_DIR and sets `out` to its absolute path, changes to the repository root, exports
 # PYTHONUNBUFFERED and QUADJAX_COMMIT (kept if set, else the checkout's short HEAD), installs the
 # carried wheels (.whl-lean/ if it holds any, else .whl/; tools/fetch_gpu_wheels.sh, at the lock's
-# versions) into /tmp/site when mujoco is not importable, puts the project on PYTHONPATH, and writes and prints
-# OUT_DIR/card.txt (date, commit, card, jax and mujoco versions, the wheel folder installed). Exits 2
-# without wheels or mujoco.
+# versions) into /tmp/site when mujoco is not importable, puts the project on PYTHONPATH, and
+# writes and prints OUT_DIR/card.txt (date, commit, card, jax and mujoco versions, the wheel folder
+# installed). Exits 2 without wheels or mujoco.
 mkdir -p "$1"
 out=$(cd "$1" && pwd)
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
