@@ -79,4 +79,6 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     assert any(n.endswith("metrics.jsonl") for n in names)
     assert config["ppo"]["std_max"] == 2.0 and config["ppo"]["std_max_final"] == 1.5  # extra args
     assert not any("/state" in n for n in names)  # env states stay behind: the policy is enough
-    assert "no GPU" in (out / "card.txt").read_text() and summary["card"] == "no GPU"
+    card = (out / "card.txt").read_text()
+    assert "no GPU" in card and summary["card"] == "no GPU"
+    assert "wheels installed: none (mujoco importable)" in card  # nothing installed over the venv
