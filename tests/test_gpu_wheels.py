@@ -1,6 +1,7 @@
 """tools/fetch_gpu_wheels.sh, without network: the wheels it fetches for the offline CUDA host are
 the GPU lock's pins (versions and hashes), none of them is on the host already, and quadjax imports
-with the host's packages plus these (the ones left out, blocked, are really not needed)."""
+with the host's packages plus these (the ones left out, blocked, are really not needed); the lean
+set (``gpu_wheels.py lean``) drops what it says and still serves every module but the sweep."""
 
 import hashlib
 import json
@@ -149,6 +150,13 @@ def test_quadjax_imports_with_the_host_packages_plus_the_fetched_ones():
     assert used <= available, sorted(used - available)
 
 
+def _record_hash(data: bytes) -> str:
+    """A RECORD line's hash field (PEP 376: urlsafe base64 of the sha256, no padding)."""
+    import base64
+
+    return "sha256=" + base64.urlsafe_b64encode(hashlib.sha256(data).digest()).rstrip(b"=").decode()
+
+
 def _fake_wheel(path: Path, files: dict[str, bytes]) -> None:
     """A minimal wheel: ``files`` plus a RECORD that lists each with its hash."""
     import zipfile
@@ -158,7 +166,7 @@ def _fake_wheel(path: Path, files: dict[str, bytes]) -> None:
     wheel = b"Wheel-Version: 1.0\nRoot-Is-Purelib: true\nTag: py3-none-any\n"
     metadata = f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n".encode()
     files = {**files, f"{dist}/WHEEL": wheel, f"{dist}/METADATA": metadata}
-    record = [f"{name},{gpu_wheels._record_hash(data)},{len(data)}" for name, data in files.items()]
+    record = [f"{name},{_record_hash(data)},{len(data)}" for name, data in files.items()]
     with zipfile.ZipFile(path, "w") as z:
         for name, data in files.items():
             z.writestr(name, data)
@@ -198,3 +206,42 @@ def test_lean_drops_the_sweep_and_mjx_test_data_and_the_wheel_still_installs(tmp
     assert not (site / "mujoco/mjx/test_data").exists()
     # A set that does not verify against the lock is not made lean.
     assert gpu_wheels.main(["lean", str(src), str(tmp_path / "lean2")]) == 1
+
+
+# What the GPU commands run (tools/gpu_run.sh, tools/gpu_paper.sh) with the lean set: every
+# quadjax module outside quadjax.sweep, with the sweep's packages (and the unused ones) blocked.
+LEAN_PROBE = """
+import importlib, importlib.abc, json, pkgutil, sys
+blocked = set(json.loads(sys.argv[1]))
+
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if any(name == b or name.startswith(b + ".") for b in blocked):
+            raise ImportError(f"{name} is left out of the lean GPU wheels")
+
+sys.meta_path.insert(0, Block())
+import quadjax
+sweep = sys.argv[2] == "sweep"  # the sweep's modules alone, else all the others
+names = [m.name for m in pkgutil.walk_packages(quadjax.__path__, "quadjax.")
+         if m.name.startswith("quadjax.sweep") == sweep and not m.name.endswith("__main__")]
+for name in names:
+    importlib.import_module(name)
+print(len(names))
+"""
+
+
+@pytest.mark.timeout(600)
+def test_every_module_but_the_sweep_imports_without_the_sweep_wheels():
+    left_out = set(gpu_wheels.UNUSED) | set(gpu_wheels.SWEEP)
+    blocked = sorted(set().union(*(top_modules(n) for n in left_out)))
+    assert "optuna" in blocked and "sqlalchemy" in blocked and "alembic" in blocked
+
+    def probe(which: str) -> subprocess.CompletedProcess:
+        argv = [sys.executable, "-c", LEAN_PROBE, json.dumps(blocked), which]
+        return subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=560)
+
+    proc = probe("others")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert int(proc.stdout.split()[-1]) > 50  # the package's modules were walked
+    proc = probe("sweep")  # ...and the sweep does need them: the block is real
+    assert proc.returncode != 0 and "left out of the lean GPU wheels" in proc.stderr

@@ -20,7 +20,6 @@ is left, with their hashes), about 13 MB instead of 25.
 from __future__ import annotations
 
 import argparse
-import base64
 import hashlib
 import re
 import shutil
@@ -130,11 +129,6 @@ def verify(directory: Path, wanted: dict[str, tuple[str, frozenset[str]]]) -> li
         if len(seen.get(name, [])) != 1:
             problems.append(f"{name}: {len(seen.get(name, []))} wheels, expected 1")
     return problems
-
-
-def _record_hash(data: bytes) -> str:
-    digest = base64.urlsafe_b64encode(hashlib.sha256(data).digest()).rstrip(b"=")
-    return f"sha256={digest.decode()}"
 
 
 def strip_wheel(src: Path, dest: Path, prefix: str) -> int:
