@@ -1,0 +1,111 @@
+"""tools/joystick_targets.py (the worst seed against the joystick bounds) and the file layout that
+tools/joystick_eval.sh writes for it; no simulation: hand-made summaries, the committed result
+files, and the eval script run with a stand-in for Python."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+import joystick_targets as jt  # noqa: E402
+
+GOOD = {"episodes": 2, "falls": 0, "rms_vx": 0.05, "rms_vy": 0.04, "rms_wz": 0.07,
+        "stand_drift_m": 0.02, "cog_dev_in": 0.10}  # fmt: skip
+
+
+def _write(folder: Path, name: str, **summary) -> None:
+    path = folder / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"tracking": {"summary": {**GOOD, **summary}}}))
+
+
+def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
+    _write(tmp_path, "course_seed0.json")
+    _write(tmp_path, "course_seed1.json", rms_wz=0.12)
+    _write(tmp_path, "course_table2_seed0.json", episodes=20, falls=1)  # 95 %: met
+    _write(tmp_path, "course_table2_seed1.json", episodes=20)
+    _write(tmp_path, "envelope20/friction035_seed0.json", episodes=20, cog_dev_in=0.16)
+    _write(tmp_path, "envelope20/friction035_seed1.json", episodes=20)
+    table, ok = jt.report([tmp_path], "gpu")
+    rows = {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
+    assert set(rows) == {"nominal", "Table 2", "ground friction 0.35, 20 courses"}
+    assert "0.120" in rows["nominal"] and "met (4% spare)" in rows["nominal"]  # 0.12 of 0.125
+    assert "1 / 40" in rows["Table 2"] and "met" in rows["Table 2"]
+    assert "**cog_dev_in 0.1600 > 0.15**" in rows["ground friction 0.35, 20 courses"]
+    assert not ok and jt.main([str(tmp_path)]) == 1
+    # The same files against the CPU bounds: met; with 50 % to spare asked: ω_z has 52 %, ΔCoG 47 %.
+    assert jt.report([tmp_path], "cpu")[1] and jt.main([str(tmp_path), "--bounds", "cpu"]) == 0
+    table, ok = jt.report([tmp_path], "cpu", margin=0.5)
+    assert not ok and "cog_dev_in 0.1600: 47% spare" in table and "rms_wz 0.1200" not in table
+    # Falls fail a condition; Table 2 fails below 95 % survival on any seed.
+    _write(tmp_path, "course_seed1.json", falls=1)
+    _write(tmp_path, "course_table2_seed1.json", episodes=20, falls=2)
+    table, _ = jt.report([tmp_path], "cpu")
+    assert "**falls 1**" in table and "**survival 90%**" in table
+    capsys.readouterr()
+    assert jt.main([str(tmp_path / "nothing_here")]) == 2
+    assert "no course result files" in capsys.readouterr().err
+    assert jt.main([str(tmp_path), "--margin", "1.5"]) == 2
+
+
+def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
+    """docs/joystick.md "Where the presets stand": of the preset's worst seeds, only ω_z at 40 ms
+    (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss."""
+    table, ok = jt.report([ROOT / "docs/results/joystick_gpu_stand"], "gpu")
+    missed = {line.split(" | ")[0][2:]: line.split(" | ")[-1] for line in table.splitlines()
+              if "**worst**" in line and "met" not in line.split(" | ")[-1]}  # fmt: skip
+    assert not ok and set(missed) == {
+        "latency 40 ms",
+        "latency 40 ms, 20 courses",
+        "ground friction 0.35",
+        "ground friction 0.35, 20 courses",
+    }
+    assert "rms_wz 0.1278 > 0.125" in missed["latency 40 ms, 20 courses"]
+    assert "cog_dev_in 0.1618 > 0.15" in missed["ground friction 0.35, 20 courses"]
+    keys = ("rms_wz", "cog_dev_in", "rms_wz", "cog_dev_in")  # in CONDITIONS' order
+    assert all(key in value for value, key in zip(missed.values(), keys, strict=True))
+
+
+# A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
+# a result file with one summary, as the real evaluation does.
+FAKE_EVAL = """import json, sys
+args = sys.argv[1:]
+with open(sys.argv[0] + ".calls", "a") as f:
+    f.write(json.dumps(args) + "\\n")
+out = args[args.index("--json") + 1]
+summary = {"episodes": int(args[args.index("--episodes") + 1]), "falls": 0, "rms_vx": 0.05,
+           "rms_vy": 0.04, "rms_wz": 0.07, "stand_drift_m": 0.02, "cog_dev_in": 0.1}
+json.dump({"tracking": {"summary": summary}}, open(out, "w"))
+"""
+
+
+def test_the_eval_script_writes_what_the_targets_tool_reads(tmp_path):
+    fake = tmp_path / "fake_eval.py"
+    fake.write_text(FAKE_EVAL)
+    shim = tmp_path / "python"  # `$PYTHON -m quadjax.eval ...` runs the stand-in
+    shim.write_text(f'#!/bin/sh\nshift 2\nexec {sys.executable} {fake} "$@"\n')
+    shim.chmod(0o755)
+    out = tmp_path / "out"
+    script = str(ROOT / "tools/joystick_eval.sh")
+    env = {**os.environ, "PYTHON": str(shim)}
+    proc = subprocess.run(["bash", script, "RUN", str(out), "0", "2"], env=env,
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    calls = [
+        json.loads(line) for line in (tmp_path / "fake_eval.py.calls").read_text().splitlines()
+    ]
+    assert len(calls) == 18 and all(c[:5] == ["RUN", "--seed-index", c[2], "--command-schedule",
+                                              "course"] for c in calls)  # fmt: skip
+    latency20 = [
+        c for c in calls if "--latency-steps" in c and c[c.index("--episodes") + 1] == "20"
+    ]
+    assert [c[2] for c in latency20] == ["0", "2"]
+    table, ok = jt.report([out], "gpu")
+    assert ok and table.count("**worst**") == len(jt.CONDITIONS)  # every condition, both seeds
+    assert "| latency 40 ms, 20 courses | 2 | 0 / 20 |" in table
+    proc = subprocess.run(["bash", script, "RUN", str(out)], capture_output=True, text=True,
+                          timeout=60)  # fmt: skip
+    assert proc.returncode == 2 and "usage" in proc.stderr

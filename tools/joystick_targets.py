@@ -1,0 +1,147 @@
+"""The joystick targets against a preset's result files: per seed, the worst seed and its margin.
+
+    python tools/joystick_targets.py FOLDER [FOLDER ...] [--bounds gpu|cpu] [--margin 0.1]
+
+A FOLDER holds the course evaluations of one run's seeds, as ``tools/joystick_eval.sh`` writes
+them and docs/results/joystick_*/ keep them (``python -m quadjax.eval RUN --seed-index S
+--command-schedule course ... --json``); several folders pool their seeds (a run's seeds 0-2 and
+another call's 3-5). Each condition present is read: the nominal course (``course_seed*.json``),
+Table 2 physics (``course_table2_seed*.json``), the four corners of the walker envelope
+(``envelope/*_seed*.json``) and the three marginal ones over 20 courses
+(``envelope20/*_seed*.json``). Printed as Markdown: per condition, one row per seed and the worst
+of them, with what it misses (in bold) or ``met`` and the smallest share spare, (bound − worst) /
+bound.
+
+Bounds (docs/joystick.md "Where the presets stand"): ``cpu`` RMS v_x 0.20 m/s, v_y 0.15 m/s,
+ω_z 0.25 rad/s, drift while standing 0.10 m, mean ΔCoG 0.3″, 0 falls; ``gpu`` halves the errors
+(0.10, 0.075, 0.125, 0.05 m, 0.15″). Every condition needs 0 falls but Table 2, which needs ≥ 95 %
+survival on each seed.
+
+Exit code 0 when every worst seed meets every bound with at least ``--margin`` to spare (default
+0: met), 1 when one does not, 2 with one line for a folder without result files.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+ERRORS = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m", "cog_dev_in")
+BOUNDS = {
+    "cpu": {"rms_vx": 0.20, "rms_vy": 0.15, "rms_wz": 0.25, "stand_drift_m": 0.10,
+            "cog_dev_in": 0.3},
+    "gpu": {"rms_vx": 0.10, "rms_vy": 0.075, "rms_wz": 0.125, "stand_drift_m": 0.05,
+            "cog_dev_in": 0.15},
+}  # fmt: skip
+CONDITIONS = (
+    ("nominal", "course_seed*.json"),
+    ("Table 2", "course_table2_seed*.json"),
+    ("motor strength 0.75", "envelope/strength075_seed*.json"),
+    ("14 kg payload", "envelope/payload14_seed*.json"),
+    ("latency 40 ms", "envelope/latency2_seed*.json"),
+    ("ground friction 0.35", "envelope/friction035_seed*.json"),
+    ("14 kg payload, 20 courses", "envelope20/payload14_seed*.json"),
+    ("latency 40 ms, 20 courses", "envelope20/latency2_seed*.json"),
+    ("ground friction 0.35, 20 courses", "envelope20/friction035_seed*.json"),
+)
+TABLE2_SURVIVAL = 0.95
+_SEED = re.compile(r"_seed(\d+)\.json$")
+
+
+class TargetsError(ValueError):
+    """A folder without result files or a bad argument (exit 2)."""
+
+
+def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dict]]:
+    """``(label, tracking summary)`` per result file of ``pattern`` in ``folders`` (label: the
+    seed index, prefixed by the folder's name where several folders are given)."""
+    out = []
+    for folder in folders:
+        for path in sorted(folder.glob(pattern), key=lambda p: int(_SEED.search(p.name)[1])):
+            summary = json.loads(path.read_text())["tracking"]["summary"]
+            seed = _SEED.search(path.name)[1]
+            out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
+    return out
+
+
+def judge(
+    rows: list[tuple[str, dict]], bounds: dict[str, float], condition: str, margin: float
+) -> tuple[dict, list[str]]:
+    """The worst seed's figures and what they miss: ``"KEY V > B"`` past a bound, ``"KEY V: x %
+    spare"`` within ``margin`` of it, ``"falls N"`` / ``"survival S"``; empty when all is met."""
+    worst = {key: max(s[key] for _, s in rows) for key in ERRORS}
+    worst["falls"] = sum(s["falls"] for _, s in rows)
+    worst["episodes"] = sum(s["episodes"] for _, s in rows)
+    worst["survival"] = min(1 - s["falls"] / s["episodes"] for _, s in rows)
+    missed = []
+    for key in ERRORS:
+        value, bound = worst[key], bounds[key]
+        if value > bound:
+            missed.append(f"{key} {value:.4f} > {bound:g}")
+        elif value > bound * (1 - margin):
+            missed.append(f"{key} {value:.4f}: {(bound - value) / bound:.0%} spare")
+    if condition == "Table 2":
+        if worst["survival"] < TABLE2_SURVIVAL:
+            missed.append(f"survival {worst['survival']:.0%}")
+    elif worst["falls"]:
+        missed.append(f"falls {worst['falls']}")
+    return worst, missed
+
+
+def _cells(summary: dict) -> str:
+    errors = " | ".join(f"{summary[key]:.3f}" for key in ERRORS)
+    return f"{summary['falls']} / {summary['episodes']} | {errors}"
+
+
+def report(
+    folders: Sequence[Path], bounds_name: str = "gpu", margin: float = 0.0
+) -> tuple[str, bool]:
+    """The Markdown table and whether every worst seed meets every bound with ``margin``."""
+    if missing := [str(f) for f in folders if not any(f.glob("course*_seed*.json"))]:
+        raise TargetsError(f"no course result files (course*_seed*.json) in {', '.join(missing)}")
+    bounds = BOUNDS[bounds_name]
+    header = " | ".join(("falls", "RMS v_x m/s", "RMS v_y m/s", "RMS ω_z rad/s", "drift m",
+                         "mean ΔCoG ″"))  # fmt: skip
+    lines = [f"| condition | seed | {header} | verdict |", "|---" * 9 + "|"]
+    ok = True
+    for condition, pattern in CONDITIONS:
+        rows = read_condition(folders, pattern)
+        if not rows:
+            continue
+        for label, summary in rows:
+            lines.append(f"| {condition} | {label} | {_cells(summary)} | |")
+        worst, missed = judge(rows, bounds, condition, margin)
+        ok &= not missed
+        spare = min((bounds[k] - worst[k]) / bounds[k] for k in ERRORS)
+        verdict = f"**{'; '.join(missed)}**" if missed else f"met ({spare:.0%} spare)"
+        lines.append(f"| {condition} | **worst** | {_cells(worst)} | {verdict} |")
+    bound_cells = " | ".join(f"≤ {bounds[k]:g}" for k in ERRORS)
+    lines.append(f"| bound ({bounds_name}) | | 0 (Table 2: ≥ 95 % survival) | {bound_cells} | |")
+    return "\n".join(lines), ok
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("folders", nargs="+", type=Path, metavar="FOLDER")
+    parser.add_argument("--bounds", choices=sorted(BOUNDS), default="gpu")
+    parser.add_argument(
+        "--margin", type=float, default=0.0, help="share of each bound to keep spare (default 0)"
+    )
+    args = parser.parse_args(argv)
+    try:
+        if not 0 <= args.margin < 1:
+            raise TargetsError(f"--margin {args.margin}: must lie in [0, 1)")
+        table, ok = report(args.folders, args.bounds, args.margin)
+    except (TargetsError, OSError, KeyError, json.JSONDecodeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(table)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
