@@ -49,6 +49,9 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     assert jt.main([str(tmp_path / "nothing_here")]) == 2
     assert "no course result files" in capsys.readouterr().err
     assert jt.main([str(tmp_path), "--margin", "1.5"]) == 2
+    _write(tmp_path, "course_seed1.json", stand_drift_m=None)  # a schedule without a stand
+    capsys.readouterr()
+    assert jt.main([str(tmp_path)]) == 2 and "no stand_drift_m" in capsys.readouterr().err
 
 
 def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
