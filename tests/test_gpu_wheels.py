@@ -84,18 +84,26 @@ def test_verify_rejects_a_tampered_wheel_a_stray_and_a_gap(tmp_path):
         gpu_wheels.main(["--with", "numpy", "list"])
 
 
-# Imports quadjax makes at run time (module level and inside functions), with the packages that the
-# script leaves out made unimportable; prints the distributions of every module loaded.
-PROBE = """
-import importlib, importlib.abc, importlib.metadata as md, json, pkgutil, sys, tempfile
+# The start of both probes below: the packages named in argv[1] (JSON) made unimportable, the
+# error naming the set (SET) that leaves them out.
+BLOCK = """
+import importlib, importlib.abc, json, sys
 blocked = set(json.loads(sys.argv[1]))
 
 class Block(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         if any(name == b or name.startswith(b + ".") for b in blocked):
-            raise ImportError(f"{name} is left out of the GPU wheels")
+            raise ImportError(f"{name} is left out of the SET")
 
 sys.meta_path.insert(0, Block())
+"""
+
+# Imports quadjax makes at run time (module level and inside functions), with the packages that the
+# script leaves out made unimportable; prints the distributions of every module loaded.
+PROBE = (
+    BLOCK.replace("SET", "GPU wheels")
+    + """
+import importlib.metadata as md, pkgutil, tempfile
 import quadjax
 for m in pkgutil.walk_packages(quadjax.__path__, "quadjax."):
     if not m.name.endswith("__main__"):
@@ -114,6 +122,7 @@ for dist in md.distributions():
         used.add(dist.metadata["Name"])
 print(json.dumps(sorted(used)))
 """
+)
 
 
 def top_modules(dist_name: str) -> set[str]:
@@ -210,16 +219,10 @@ def test_lean_drops_the_sweep_and_mjx_test_data_and_the_wheel_still_installs(tmp
 
 # What the GPU commands run (tools/gpu_run.sh, tools/gpu_paper.sh) with the lean set: every
 # quadjax module outside quadjax.sweep, with the sweep's packages (and the unused ones) blocked.
-LEAN_PROBE = """
-import importlib, importlib.abc, json, pkgutil, sys
-blocked = set(json.loads(sys.argv[1]))
-
-class Block(importlib.abc.MetaPathFinder):
-    def find_spec(self, name, path=None, target=None):
-        if any(name == b or name.startswith(b + ".") for b in blocked):
-            raise ImportError(f"{name} is left out of the lean GPU wheels")
-
-sys.meta_path.insert(0, Block())
+LEAN_PROBE = (
+    BLOCK.replace("SET", "lean GPU wheels")
+    + """
+import pkgutil
 import quadjax
 sweep = sys.argv[2] == "sweep"  # the sweep's modules alone, else all the others
 names = [m.name for m in pkgutil.walk_packages(quadjax.__path__, "quadjax.")
@@ -228,6 +231,7 @@ for name in names:
     importlib.import_module(name)
 print(len(names))
 """
+)
 
 
 @pytest.mark.timeout(600)
