@@ -2,7 +2,7 @@
 #   . "$(dirname "$0")/gpu_setup.sh" OUT_DIR
 # creates OUT_DIR and sets `out` to its absolute path, changes to the repository root, exports
 # PYTHONUNBUFFERED and QUADJAX_COMMIT (kept if set, else the checkout's short HEAD), installs the
-# carried wheels (.whl-lean/ if it holds any, else .whl/; tools/fetch_gpu_wheels.sh, at the lock's
+# carried wheels (tools/gpu_env.sh: .whl-lean/ if it holds any, else .whl/, at the lock's
 # versions) into /tmp/site when mujoco is not importable, puts the project on PYTHONPATH, and
 # writes and prints OUT_DIR/card.txt (date, commit, card, jax and mujoco versions, the wheel folder
 # installed). Exits 2 without wheels or mujoco.
@@ -13,10 +13,8 @@ export PYTHONUNBUFFERED=1
 export QUADJAX_COMMIT=${QUADJAX_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}
 wheels="none (mujoco importable)"
 if ! python3 -c "import mujoco.mjx" 2>/dev/null; then
-  wheels=.whl; compgen -G ".whl-lean/*.whl" > /dev/null && wheels=.whl-lean
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upgrade \
-    --target /tmp/site "$wheels"/*.whl || { echo "error: no wheels in .whl/ and no mujoco" >&2; exit 2; }
-  export PYTHONPATH=/tmp/site:$PWD
+  . tools/gpu_env.sh || { echo "error: no wheels in .whl/ and no mujoco" >&2; exit 2; }
+  wheels=$_wheels
 else
   export PYTHONPATH=${PYTHONPATH:+$PYTHONPATH:}$PWD
 fi
