@@ -17,13 +17,13 @@ py=${PYTHON:-python3}
 quick=${QUADJAX_EVAL_QUICK:-0}
 n() { if [ "$quick" = 1 ]; then echo 1; else echo "$1"; fi; }
 mkdir -p "$out/envelope" "$out/envelope20"
+ev() {  # ev FILE EPISODES [ARGS...], for seed $s
+  local file=$1 episodes=$2; shift 2
+  "$py" -m quadjax.eval "$run" --seed-index "$s" --command-schedule course \
+    --episodes "$(n "$episodes")" "$@" --json "$out/$file" > "$out/${file%.json}.log" 2>&1 \
+    || { echo "error: $file failed (log: $out/${file%.json}.log)" >&2; exit 1; }
+}
 for s in "$@"; do
-  ev() {  # ev FILE EPISODES [ARGS...]
-    local file=$1 episodes=$2; shift 2
-    "$py" -m quadjax.eval "$run" --seed-index "$s" --command-schedule course \
-      --episodes "$(n "$episodes")" "$@" --json "$out/$file" > "$out/${file%.json}.log" 2>&1 \
-      || { echo "error: $file failed (log: $out/${file%.json}.log)" >&2; exit 1; }
-  }
   ev "course_seed$s.json" 2
   ev "course_table2_seed$s.json" 20 --randomize
   ev "envelope/strength075_seed$s.json" 4 --motor-strength 0.75

@@ -61,11 +61,10 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
     seed index, prefixed by the folder's name where several folders are given)."""
     out = []
     for folder in folders:
-        for path in sorted(folder.glob(pattern), key=lambda p: int(_SEED.search(p.name)[1])):
+        for seed, path in sorted((int(_SEED.search(p.name)[1]), p) for p in folder.glob(pattern)):
             summary = json.loads(path.read_text())["tracking"]["summary"]
             if gaps := [key for key in (*ERRORS, "falls", "episodes") if summary.get(key) is None]:
                 raise TargetsError(f"{path}: no {', '.join(gaps)} (not a built-in course result?)")
-            seed = _SEED.search(path.name)[1]
             out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
     return out
 
