@@ -66,6 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sliding mu of floor and feet (default: nominal)")  # fmt: skip
     p.add_argument("--mass-scale", type=float, default=1.0, metavar="X",
                    help="every link's mass and inertia x X")  # fmt: skip
+    p.add_argument("--ground-reference", action="store_true",
+                   help="measure the CoG against the home pose's settled height on the "
+                        "episode's ground, whatever the run trained with "
+                        "(env.randomize.standing_height_ground)")  # fmt: skip
     p.add_argument("--obs-noise", type=parse_obs_noise, default=0.0, metavar="SIGMA",
                    help="Gaussian noise on every observation entry, or per field: "
                         "gyro=0.05,joint_vel=0.1 (field units)")  # fmt: skip
@@ -217,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     from quadjax.deploy.gym_env import SpotGymEnv, fixed_params
 
     env_config = bundle.config.env
+    if args.ground_reference:
+        env_config = dataclasses.replace(env_config, randomize=dataclasses.replace(
+            env_config.randomize, standing_height_ground=True))  # fmt: skip
     if driving and not env_config.command.enabled:
         print(f"error: {bundle.source} was not trained with velocity commands (a joystick "
               "preset); --command, --command-schedule and --teleop need one",
@@ -249,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
                 "randomize": args.randomize, "seed_index": args.seed_index,
                 "payload_kg": args.payload, "ground_friction": args.friction,
                 "mass_scale": args.mass_scale, "action_noise": args.action_noise,
+                "standing_height_ground": env_config.randomize.standing_height_ground,
                 "settle_s": ev.SETTLE_S, "ctrl_dt": env_config.ctrl_dt, **robust,
                 "push": None if push is None else dataclasses.asdict(push)}  # fmt: skip
 

@@ -289,6 +289,16 @@ def test_robustness_options_reach_the_episodes(spot_run, tmp_path, capsys):
         assert code == 0, name
         assert result["episodes"][0]["reward_mean"] != nominal["episodes"][0]["reward_mean"], name
     assert result["settings"]["push"]["direction"] == "fixed"
+    # The ground reference moves the yardstick, not the robot: the same episode on μ 0.35, its
+    # COM offset lower by the home pose's settled rise there.
+    _, slippery = run_eval([*base, "--friction", "0.35"], tmp_path, "mu.json")
+    _, ground = run_eval([*base, "--friction", "0.35", "--ground-reference"], tmp_path, "g.json")
+    assert ground["settings"]["standing_height_ground"] is True
+    assert slippery["settings"]["standing_height_ground"] is False
+    a, b = slippery["episodes"][0], ground["episodes"][0]
+    assert a["distance_m"] == b["distance_m"] and a["reward_mean"] != b["reward_mean"]
+    rise = a["cog_offset_in"] - b["cog_offset_in"]
+    assert 0.04 < rise < 0.07  # 0.054″ for the nominal robot (tests/test_env_randomize.py)
     out = capsys.readouterr().out
     assert "pushes 300 N (0 deg)" in out and "action noise sigma 0.2" in out
     assert result["settings"]["action_noise"] == 0.0 and nominal["settings"]["action_noise"] == 0.0

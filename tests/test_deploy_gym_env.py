@@ -109,6 +109,26 @@ def test_fixed_params_scale_every_link_and_set_the_ground(env):
     assert float(params.com_height) == pytest.approx(env.targets.nominal_com_height, abs=1e-6)
 
 
+def test_the_ground_reference_takes_the_friction_out_of_a_motionless_stance():
+    """The home pose held on slippery ground stands taller under MuJoCo's pyramidal cones; with
+    ``standing_height_ground`` the reference moves with it, so holding still scores ≈ 0 on any
+    ground (the mean COM offset of the last second of three, in inches)."""
+    config = EnvConfig(randomize=RandomizeConfig(standing_height_ground=True))
+    ground = SpotGymEnv(config, episode_steps=150, reset_noise=False)
+    plain = SpotGymEnv(episode_steps=150, reset_noise=False)
+
+    def held_offset(e: SpotGymEnv, mu: float) -> float:
+        e.reset(seed=0, options={"params": fixed_params(e.targets, ground_friction=mu)})
+        offsets = [e.step(np.zeros(12, np.float32))[4]["cog_offset_in"] for _ in range(150)]
+        return float(np.mean(offsets[-50:]))
+
+    assert abs(held_offset(plain, 1.0)) < 0.01 and abs(held_offset(ground, 1.0)) < 0.01
+    assert held_offset(plain, 0.35) > 0.04  # measured +0.054″
+    assert abs(held_offset(ground, 0.35)) < 0.01  # measured +0.004″
+    ground.close()
+    plain.close()
+
+
 def test_randomize_draws_new_physics_per_episode_and_adds_gyro_noise():
     env = SpotGymEnv(randomize=True, episode_steps=5)
     frictions = {env.reset(seed=s)[1]["ground_friction"] for s in range(4)}

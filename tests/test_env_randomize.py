@@ -99,6 +99,34 @@ def test_standing_com_height_follows_the_masses(setup, draws):
     assert 0 < np.abs(spread).max() < 0.01  # a few mm: masses shift the standing COM a little
 
 
+def test_standing_height_follows_the_ground_only_where_asked(setup):
+    model, index, targets = setup
+    ones = np.ones(13)
+    assert targets.rest_com_dz is None  # off by default: the friction changes nothing
+    assert randomize.standing_com_height(ones, targets, None, 0.35) == pytest.approx(
+        index.nominal_com_height, abs=1e-6
+    )
+    ground = randomize.DomainTargets.from_model(model, index, ground_rest=True)
+    mu, dz = ground.rest_friction, ground.rest_com_dz
+    assert dz[mu == 1.0] == 0.0  # the model's own ground is the nominal height
+    at = dict(zip(mu.tolist(), dz.tolist()))
+    # Pyramidal cones: the higher μ, the deeper the feet sink at rest (measured 1.4 mm between
+    # μ 0.35 and 1); the table is that, not noise.
+    assert 0.0005 < at[0.35] < 0.003 and 0.0005 < at[0.6] - at[1.5]
+    assert np.all(np.diff(dz[mu >= 0.35]) < 0)
+    height = randomize.standing_com_height(ones, ground, None, 0.35)
+    assert height - index.nominal_com_height == pytest.approx(at[0.35], abs=1e-6)
+    between = randomize.standing_com_height(ones, ground, None, 0.7)
+    assert height > between > index.nominal_com_height + at[0.8]  # interpolated
+    # A payload scales the shift with the total mass (as measured: 0.054″ → 0.080″ with 14 kg).
+    payload = np.array([14.0, 0.0, 0.0, 0.0])
+    shift = randomize.standing_com_height(ones, ground, payload, 0.35) - (
+        randomize.standing_com_height(ones, ground, payload)
+    )
+    total = targets.link_mass.sum()
+    assert shift == pytest.approx(at[0.35] * (total + 14.0) / total, rel=1e-4)
+
+
 def test_disabled_gives_nominal_parameters(setup):
     model, index, targets = setup
     p = randomize.draw(jax.random.PRNGKey(1), RandomizeConfig(enabled=False), targets)

@@ -7,7 +7,8 @@
 # (Table 2 physics, 20), envelope/{strength075,payload14,latency2,friction035}_seedS.json (the
 # walker envelope's corners, 4 each) and envelope20/{payload14,latency2,friction035}_seedS.json
 # (20 each), each with its PNG and log. Then: python tools/joystick_targets.py OUT.
-# QUADJAX_EVAL_QUICK=1 runs one course per condition (a check of the plumbing, not a result).
+# QUADJAX_EVAL_QUICK=1 runs one course per condition (a check of the plumbing, not a result);
+# JOYSTICK_EVAL_ARGS adds flags to every evaluation (e.g. --ground-reference).
 set -euo pipefail
 run=${1:?usage: tools/joystick_eval.sh RUN OUT SEED [SEED ...]}
 out=${2:?usage: tools/joystick_eval.sh RUN OUT SEED [SEED ...]}
@@ -20,7 +21,7 @@ mkdir -p "$out/envelope" "$out/envelope20"
 ev() {  # ev FILE EPISODES [ARGS...], for seed $s
   local file=$1 episodes=$2; shift 2
   "$py" -m quadjax.eval "$run" --seed-index "$s" --command-schedule course \
-    --episodes "$(n "$episodes")" "$@" --json "$out/$file" > "$out/${file%.json}.log" 2>&1 \
+    --episodes "$(n "$episodes")" "$@" ${JOYSTICK_EVAL_ARGS:-} --json "$out/$file" > "$out/${file%.json}.log" 2>&1 \
     || { echo "error: $file failed (log: $out/${file%.json}.log)" >&2; exit 1; }
 }
 for s in "$@"; do

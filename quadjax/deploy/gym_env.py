@@ -59,14 +59,15 @@ def fixed_params(
     """Deterministic physics: one ground friction μ, one scale for every link mass, one joint-
     friction scale, a payload of ``payload_kg`` on the base (its centre ``payload_offset_m`` from
     the base COM, body frame; ``randomize.with_payload``). The reward's standing COM height follows
-    the masses as in training. Motor strength is the env's own option (``motor_strength``)."""
+    the masses (and the ground, where ``targets`` has a rest table) as in training. Motor strength
+    is the env's own option (``motor_strength``)."""
     nominal = randomize_lib.nominal_params(targets)
     mass = jnp.full(len(targets.link_body_ids), mass_scale, jnp.float32)
     ground = targets.nominal_ground_friction if ground_friction is None else ground_friction
     payload = None
     if payload_kg:
         payload = jnp.asarray([payload_kg, *payload_offset_m], jnp.float32)
-    com = randomize_lib.standing_com_height(mass, targets, payload)
+    com = randomize_lib.standing_com_height(mass, targets, payload, ground)
     return randomize_lib.DomainParams(
         joint_friction_scale=nominal.joint_friction_scale * joint_friction_scale,
         link_mass_scale=mass,

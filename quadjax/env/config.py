@@ -152,6 +152,14 @@ class RandomizeConfig:
     unloaded robot, the one the targets are measured on, is a share of training (the payload moves
     the nominal robot's stance most: docs/gait.md). 1: all."""
 
+    standing_height_ground: bool = False
+    """The reward's standing COM height (ΔCoG's reference) also follows the episode's ground: the
+    home pose's settled height on that friction, which MuJoCo's pyramidal friction cones make
+    μ-dependent (at rest the feet sink 1.6 mm at μ 1 and 0.2 mm at μ 0.35), scaled by the robot's
+    total mass (``randomize.ground_rest_table``; docs/joystick.md "The standing height on other
+    ground"). False: the nominal ground's height, whatever the friction (the paper, every preset
+    so far)."""
+
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
         if not 0 < low <= high:

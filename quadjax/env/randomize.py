@@ -30,6 +30,7 @@ payload            m ~ U[low, high] kg, centre ~ base COM +   the base's mass, C
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import jax
@@ -90,10 +91,19 @@ class DomainTargets:
     """[3, 3] the base's inertial frame (``body_iquat``) as a rotation into the body frame."""
     payload_unit_inertia: np.ndarray
     """[3] the diagonal of a 1 kg ``PAYLOAD_BOX_M`` box's inertia in the base's inertial frame."""
+    rest_friction: np.ndarray | None = None
+    """[k] ascending ground frictions of ``rest_com_dz``; None: the standing height ignores the
+    ground (``RandomizeConfig.standing_height_ground`` off)."""
+    rest_com_dz: np.ndarray | None = None
+    """[k] the home pose's settled COM height on each of ``rest_friction`` minus on the nominal
+    ground, nominal masses, m (``ground_rest_table``)."""
 
     @classmethod
-    def from_model(cls, model: mujoco.MjModel, index: SpotIndex) -> DomainTargets:
-        """Read the tables from the nominal model (runs one ``mj_forward`` at ``home``)."""
+    def from_model(
+        cls, model: mujoco.MjModel, index: SpotIndex, ground_rest: bool = False
+    ) -> DomainTargets:
+        """Read the tables from the nominal model (runs one ``mj_forward`` at ``home``); with
+        ``ground_rest`` also settle the home pose on ``REST_FRICTIONS`` (``ground_rest_table``)."""
         data = mujoco.MjData(model)
         data.qpos[:] = index.home_qpos
         mujoco.mj_forward(model, data)
@@ -119,21 +129,68 @@ class DomainTargets:
             base_body_id=int(base),
             base_inertial_rot=rot,
             payload_unit_inertia=np.diag(rot.T @ box @ rot).copy(),
+            rest_friction=REST_FRICTIONS if ground_rest else None,
+            rest_com_dz=ground_rest_table(model, index) if ground_rest else None,
         )
 
 
+REST_FRICTIONS = np.array([0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.8, 1.0, 1.2, 1.5, 2.0])
+"""The ground frictions ``ground_rest_table`` settles on (the eval's sweeps reach 0.2 and 1.5)."""
+
+
+def ground_rest_table(
+    model: mujoco.MjModel, index: SpotIndex, frictions: np.ndarray = REST_FRICTIONS,
+    settle_s: float = 2.0,
+) -> np.ndarray:  # fmt: skip
+    """[k] the home pose's whole-body COM height settled on each ground friction of ``frictions``
+    minus on the model's own, m (plain MuJoCo: from ``home``, ctrl = home, ``settle_s`` seconds,
+    the mean of the last quarter). MuJoCo's pyramidal friction cones let a contact sink deeper the
+    higher its μ (the Spot model at rest: 1.6 mm at μ 1, 0.2 mm at μ 0.35), so the same pose
+    stands taller on slippery ground."""
+    model = copy.deepcopy(model)
+    data = mujoco.MjData(model)
+    geoms = np.concatenate([[index.floor_geom_id], index.foot_geom_ids])
+    steps = round(settle_s / model.opt.timestep)
+
+    def settled(mu: float) -> float:
+        model.geom_friction[geoms, 0] = mu
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = index.home_qpos
+        data.ctrl[index.actuator_ids] = index.home_ctrl
+        heights = []
+        for step in range(steps):
+            mujoco.mj_step(model, data)
+            if step >= steps * 3 // 4:
+                heights.append(data.subtree_com[index.base_body_id, 2])
+        return float(np.mean(heights))
+
+    nominal = settled(float(model.geom_friction[index.floor_geom_id, 0]))
+    return np.array([settled(float(mu)) - nominal for mu in frictions])
+
+
 def standing_com_height(
-    link_mass_scale: jax.Array, targets: DomainTargets, payload: jax.Array | None = None
+    link_mass_scale: jax.Array,
+    targets: DomainTargets,
+    payload: jax.Array | None = None,
+    ground_friction: jax.Array | float | None = None,
 ) -> jax.Array:
     """Nominal standing COM height shifted by the mass-weighted change of the home-pose COM, m
-    (a ``payload`` [4] counts at the base COM's home height plus its z offset)."""
+    (a ``payload`` [4] counts at the base COM's home height plus its z offset); where ``targets``
+    has a rest table and ``ground_friction`` is given, also by the home pose's settled height on
+    that ground (``rest_com_dz`` interpolated, × total mass / nominal total mass: measured, the
+    shift grows with the load, 0.054″ at μ 0.35 for the nominal robot, 0.080″ with 14 kg)."""
     mass = targets.link_mass * link_mass_scale
     moment, total = jnp.sum(mass * targets.link_home_com_z), jnp.sum(mass)
     if payload is not None:
         base_z = targets.link_home_com_z[_base_link(targets)]
         moment, total = moment + payload[0] * (base_z + payload[3]), total + payload[0]
-    nominal = np.sum(targets.link_mass * targets.link_home_com_z) / np.sum(targets.link_mass)
-    return targets.nominal_com_height + (moment / total - nominal)
+    nominal_total = np.sum(targets.link_mass)
+    nominal = np.sum(targets.link_mass * targets.link_home_com_z) / nominal_total
+    height = targets.nominal_com_height + (moment / total - nominal)
+    if targets.rest_com_dz is not None and ground_friction is not None:
+        dz = jnp.interp(ground_friction, targets.rest_friction, targets.rest_com_dz)
+        height = height + dz * total / nominal_total
+    return height
 
 
 def _base_link(targets: DomainTargets) -> int:
@@ -188,7 +245,7 @@ def draw(key: jax.Array, config: RandomizeConfig, targets: DomainTargets) -> Dom
         joint_friction_scale=friction,
         link_mass_scale=mass,
         ground_friction=ground,
-        com_height=standing_com_height(mass, targets, payload),
+        com_height=standing_com_height(mass, targets, payload, ground),
         motor_strength=motor,
         payload=payload,
     )

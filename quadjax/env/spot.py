@@ -60,7 +60,9 @@ class SpotEnv:
         mj_model.opt.timestep = self.config.sim_dt
         self.mj_model = mj_model
         self.index = spot_model.SpotIndex.from_model(mj_model)
-        self.targets = randomize.DomainTargets.from_model(mj_model, self.index)
+        self.targets = randomize.DomainTargets.from_model(
+            mj_model, self.index, ground_rest=self.config.randomize.standing_height_ground
+        )
         # This process's own device: in a run of several processes jax.devices()[0], MJX's
         # default, belongs to process 0 and cannot hold this process's arrays.
         device = jax.local_devices()[0]
