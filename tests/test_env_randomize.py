@@ -109,7 +109,7 @@ def test_standing_height_follows_the_ground_only_where_asked(setup):
     ground = randomize.DomainTargets.from_model(model, index, ground_rest=True)
     mu, dz = ground.rest_friction, ground.rest_com_dz
     assert dz[mu == 1.0] == 0.0  # the model's own ground is the nominal height
-    at = dict(zip(mu.tolist(), dz.tolist()))
+    at = dict(zip(mu.tolist(), dz.tolist(), strict=True))
     # Pyramidal cones: the higher μ, the deeper the feet sink at rest (measured 1.4 mm between
     # μ 0.35 and 1); the table is that, not noise.
     assert 0.0005 < at[0.35] < 0.003 and 0.0005 < at[0.6] - at[1.5]
