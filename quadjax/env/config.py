@@ -157,8 +157,9 @@ class RandomizeConfig:
     home pose's settled height on that friction, which MuJoCo's pyramidal friction cones make
     μ-dependent (at rest the feet sink 1.6 mm at μ 1 and 0.2 mm at μ 0.35), scaled by the robot's
     total mass (``randomize.ground_rest_table``; docs/joystick.md "The standing height on other
-    ground"). False: the nominal ground's height, whatever the friction (the paper, every preset
-    so far)."""
+    ground"; trained with it, the ``joystick-gpu`` policies stood taller on every ground: the
+    policy does not observe μ). False: the nominal ground's height, whatever the friction (the
+    paper, every preset)."""
 
     def __post_init__(self) -> None:
         low, high = self.ground_friction_range
