@@ -3,6 +3,8 @@ packing and output limits."""
 
 import json
 import os
+import re
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -82,3 +84,46 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
     card = (out / "card.txt").read_text()
     assert "no GPU" in card and summary["card"] == "no GPU"
     assert "wheels installed: none (mujoco importable)" in card  # nothing installed over the venv
+
+
+def test_card_names_the_tree_that_ran_even_under_an_older_git(tmp_path):
+    """tools/gpu_setup.sh's card line 2 in a scratch repository: HEAD's commit and tree when the
+    files are HEAD's; "+changes" and the files' own tree when they differ, as on a device whose
+    copy of the checkout carries an older .git (files of commit B, HEAD at A); a given
+    QUADJAX_COMMIT is kept."""
+    repo = tmp_path / "repo"
+    (repo / "tools").mkdir(parents=True)
+    shutil.copy(ROOT / "tools/gpu_setup.sh", repo / "tools/gpu_setup.sh")
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+               GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t",
+               GIT_COMMITTER_EMAIL="t@t")  # fmt: skip
+    env.pop("QUADJAX_COMMIT", None)
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(repo), *args], env=env, check=True,
+                              capture_output=True, text=True).stdout.strip()  # fmt: skip
+
+    def card(name: str, **extra: str) -> tuple[str, str]:
+        out = tmp_path / name
+        subprocess.run(["bash", "-c", f". tools/gpu_setup.sh {out}"], cwd=repo, check=True,
+                       env={**env, **extra}, capture_output=True, timeout=120)  # fmt: skip
+        line = (out / "card.txt").read_text().splitlines()[1]
+        match = re.fullmatch(r"commit (\S+), tree ([0-9a-f]{12})", line)
+        assert match, line
+        return match.groups()
+
+    git("init", "-q")
+    (repo / "a.txt").write_text("a\n")
+    git("add", "-A")
+    git("commit", "-qm", "A")
+    a = git("rev-parse", "--short", "HEAD")
+    assert card("clean") == (a, git("rev-parse", "HEAD^{tree}")[:12])
+    (repo / "a.txt").write_text("b\n")
+    git("commit", "-qam", "B")
+    b_tree = git("rev-parse", "HEAD^{tree}")[:12]
+    git("reset", "-q", "--soft", a)  # B's files under A's .git
+    assert card("stale") == (f"{a}+changes", b_tree)
+    assert card("given", QUADJAX_COMMIT="0123abc") == ("0123abc", b_tree)
+    (repo / "new.txt").write_text("untracked, not ignored: it runs too\n")
+    commit, tree = card("untracked")
+    assert commit == f"{a}+changes" and tree != b_tree
