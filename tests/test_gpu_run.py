@@ -94,7 +94,11 @@ def test_card_names_the_tree_that_ran_even_under_an_older_git(tmp_path):
     repo = tmp_path / "repo"
     (repo / "tools").mkdir(parents=True)
     shutil.copy(ROOT / "tools/gpu_setup.sh", repo / "tools/gpu_setup.sh")
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
+    shim = tmp_path / "bin/python3"  # "mujoco importable" and a version line, without the imports
+    shim.parent.mkdir()
+    shim.write_text("#!/bin/sh\necho jax 0 mujoco 0\n")
+    shim.chmod(0o755)
+    env = dict(os.environ, PATH=f"{shim.parent}:{os.environ['PATH']}",
                GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t",
                GIT_COMMITTER_EMAIL="t@t")  # fmt: skip
     env.pop("QUADJAX_COMMIT", None)
