@@ -2,6 +2,7 @@
 tools/joystick_eval.sh writes for it; no simulation: hand-made summaries, the committed result
 files, and the eval script run with a stand-in for Python."""
 
+import gzip
 import json
 import os
 import subprocess
@@ -19,7 +20,11 @@ GOOD = {"episodes": 2, "falls": 0, "rms_vx": 0.05, "rms_vy": 0.04, "rms_wz": 0.0
 def _write(folder: Path, name: str, **summary) -> None:
     path = folder / name
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"tracking": {"summary": {**GOOD, **summary}}}))
+    text = json.dumps({"tracking": {"summary": {**GOOD, **summary}}})
+    if name.endswith(".gz"):  # as docs/results keeps its 20-course files
+        path.write_bytes(gzip.compress(text.encode()))
+    else:
+        path.write_text(text)
 
 
 def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
@@ -28,13 +33,14 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     _write(tmp_path, "course_table2_seed0.json", episodes=20, falls=1)  # 95 %: met
     _write(tmp_path, "course_table2_seed1.json", episodes=20)
     _write(tmp_path, "envelope20/friction035_seed0.json", episodes=20, cog_dev_in=0.16)
-    _write(tmp_path, "envelope20/friction035_seed1.json", episodes=20)
+    _write(tmp_path, "envelope20/friction035_seed1.json.gz", episodes=20)
     table, ok = jt.report([tmp_path], "gpu")
     rows = {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
     assert set(rows) == {"nominal", "Table 2", "ground friction 0.35, 20 courses"}
     assert "0.120" in rows["nominal"] and "met (4% spare)" in rows["nominal"]  # 0.12 of 0.125
     assert "1 / 40" in rows["Table 2"] and "met" in rows["Table 2"]
     assert "**cog_dev_in 0.1600 > 0.15**" in rows["ground friction 0.35, 20 courses"]
+    assert "| ground friction 0.35, 20 courses | 1 | 0 / 20 |" in table  # the gzipped one
     assert not ok and jt.main([str(tmp_path)]) == 1
     # The same files against the CPU bounds: met; with 50 % to spare asked: ω_z has 52 %, ΔCoG 47 %.
     assert jt.report([tmp_path], "cpu")[1] and jt.main([str(tmp_path), "--bounds", "cpu"]) == 0
@@ -49,6 +55,10 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     assert jt.main([str(tmp_path / "nothing_here")]) == 2
     assert "no course result files" in capsys.readouterr().err
     assert jt.main([str(tmp_path), "--margin", "1.5"]) == 2
+    _write(tmp_path, "envelope20/friction035_seed1.json", episodes=20)  # beside its .json.gz
+    capsys.readouterr()
+    assert jt.main([str(tmp_path)]) == 2 and "one seed in two files" in capsys.readouterr().err
+    (tmp_path / "envelope20/friction035_seed1.json").unlink()
     _write(tmp_path, "course_seed1.json", stand_drift_m=None)  # a schedule without a stand
     capsys.readouterr()
     assert jt.main([str(tmp_path)]) == 2 and "no stand_drift_m" in capsys.readouterr().err

@@ -8,7 +8,8 @@ them and docs/results/joystick_*/ keep them (``python -m quadjax.eval RUN --seed
 another call's 3-5). Each condition present is read: the nominal course (``course_seed*.json``),
 Table 2 physics (``course_table2_seed*.json``), the four corners of the walker envelope
 (``envelope/*_seed*.json``) and the three marginal ones over 20 courses
-(``envelope20/*_seed*.json``). Printed as Markdown: per condition, one row per seed and the worst
+(``envelope20/*_seed*.json``); each may be gzipped (``.json.gz``: docs/results keeps its
+20-course files so). Printed as Markdown: per condition, one row per seed and the worst
 of them, with what it misses (in bold) or ``met`` and the smallest share spare, (bound − worst) /
 bound.
 
@@ -24,6 +25,7 @@ Exit code 0 when every worst seed meets every bound with at least ``--margin`` t
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import re
 import sys
@@ -49,7 +51,7 @@ CONDITIONS = (
     ("ground friction 0.35, 20 courses", "envelope20/friction035_seed*.json"),
 )
 TABLE2_SURVIVAL = 0.95
-_SEED = re.compile(r"_seed(\d+)\.json$")
+_SEED = re.compile(r"_seed(\d+)\.json(\.gz)?$")
 
 
 class TargetsError(ValueError):
@@ -61,8 +63,13 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
     seed index, prefixed by the folder's name where several folders are given)."""
     out = []
     for folder in folders:
-        for seed, path in sorted((int(_SEED.search(p.name)[1]), p) for p in folder.glob(pattern)):
-            summary = json.loads(path.read_text())["tracking"]["summary"]
+        paths = [*folder.glob(pattern), *folder.glob(f"{pattern}.gz")]
+        seeds = sorted((int(_SEED.search(p.name)[1]), p) for p in paths)
+        if twice := sorted({str(p) for s, p in seeds if [t for t, _ in seeds].count(s) > 1}):
+            raise TargetsError(f"one seed in two files: {', '.join(twice)}")
+        for seed, path in seeds:
+            text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
+            summary = json.loads(text)["tracking"]["summary"]
             if gaps := [key for key in (*ERRORS, "falls", "episodes") if summary.get(key) is None]:
                 raise TargetsError(f"{path}: no {', '.join(gaps)} (not a built-in course result?)")
             out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
@@ -102,7 +109,7 @@ def report(
     folders: Sequence[Path], bounds_name: str = "gpu", margin: float = 0.0
 ) -> tuple[str, bool]:
     """The Markdown table and whether every worst seed meets every bound with ``margin``."""
-    if missing := [str(f) for f in folders if not any(f.glob("course*_seed*.json"))]:
+    if missing := [str(f) for f in folders if not any(f.glob("course*_seed*.json*"))]:
         raise TargetsError(f"no course result files (course*_seed*.json) in {', '.join(missing)}")
     bounds = BOUNDS[bounds_name]
     header = " | ".join(("falls", "RMS v_x m/s", "RMS v_y m/s", "RMS ω_z rad/s", "drift m",
