@@ -29,6 +29,7 @@ import gzip
 import json
 import re
 import sys
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -65,7 +66,8 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
     for folder in folders:
         paths = [*folder.glob(pattern), *folder.glob(f"{pattern}.gz")]
         seeds = sorted((int(_SEED.search(p.name)[1]), p) for p in paths)
-        if twice := sorted({str(p) for s, p in seeds if [t for t, _ in seeds].count(s) > 1}):
+        count = Counter(seed for seed, _ in seeds)
+        if twice := sorted(str(p) for seed, p in seeds if count[seed] > 1):
             raise TargetsError(f"one seed in two files: {', '.join(twice)}")
         for seed, path in seeds:
             text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
