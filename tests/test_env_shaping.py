@@ -141,9 +141,29 @@ def test_velocity_target_cap_and_kernel():
     assert float(m["reward/velocity"]) == pytest.approx(0.25 * 1.2)
 
 
+def test_cog_aim_moves_the_term_not_the_metric():
+    standing, limits, inch = 0.4181, np.full(12, 45.0), reward.INCH
+    lower = RewardConfig(cog_aim_in=-0.1)
+    # 0.1 in below the standing height: the aimed term is at its peak, the metric reads 0.1 in.
+    _, m = reward.compute_reward(standing - 0.1 * inch, standing, 0.0, np.zeros(12), limits, lower)
+    assert float(m["reward/cog"]) == pytest.approx(0.72, rel=1e-5)
+    assert float(m["cog_dev_in"]) == pytest.approx(0.1, rel=1e-4)
+    # At the standing height the aimed term pays exp(-0.1); the paper's pays its peak.
+    _, m = reward.compute_reward(standing, standing, 0.0, np.zeros(12), limits, lower)
+    assert float(m["reward/cog"]) == pytest.approx(0.72 * math.exp(-0.1), rel=1e-4)
+    assert float(m["cog_dev_in"]) == 0.0
+    _, paper = reward.compute_reward(standing, standing, 0.0, np.zeros(12), limits, RewardConfig())
+    assert float(paper["reward/cog"]) == pytest.approx(0.72, rel=1e-6)
+    # Signed: 0.1 in above the standing height is 0.2 in from the aim.
+    _, m = reward.compute_reward(standing + 0.1 * inch, standing, 0.0, np.zeros(12), limits, lower)
+    assert float(m["reward/cog"]) == pytest.approx(0.72 * math.exp(-0.2), rel=1e-4)
+
+
 @pytest.mark.parametrize(
     "bad",
     [
+        {"cog_aim_in": 1.5},
+        {"cog_aim_in": float("nan")},
         {"heading_weight": -1.0},
         {"velocity_target": -0.5},
         {"velocity_kernel": "gauss"},

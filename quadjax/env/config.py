@@ -36,6 +36,11 @@ class RewardConfig:
     """``normalized``: Σ|τ| / Σ τ_max ∈ [0, 1]; ``literal``: Σ|τ| in N·m (the paper's words)."""
 
     # Shaping beyond the paper (docs/paper.md, deviations); the defaults leave the paper's reward.
+    cog_aim_in: float = 0.0
+    """Where the CoG term aims, inches from the standing COM height (− = lower): the term takes
+    |COM height − standing height − aim| for ΔCoG; 0 is the paper's. The ΔCoG logged and
+    evaluated stays measured from the standing height (docs/joystick.md "Aiming the CoG term lower": trained policies stand
+    ≈ 0.1″ above whatever height the term aims at)."""
     velocity_target: float = 0.0
     """0: the velocity term is v itself (the paper); > 0: a target speed, m/s, shaped by
     ``velocity_kernel``."""
@@ -83,6 +88,8 @@ class RewardConfig:
         for name in SHAPING_WEIGHTS:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} is a penalty weight and must be >= 0")
+        if not abs(self.cog_aim_in) <= 1.0:
+            raise ValueError(f"cog_aim_in must lie in [-1, 1] inches, got {self.cog_aim_in}")
         if not 0 <= self.torque_headroom_fraction < 1:
             raise ValueError("torque_headroom_fraction must lie in [0, 1)")
 

@@ -10,7 +10,8 @@ v_t:    forward velocity, m/s: the world-frame x velocity of the base (the direc
 Beyond the paper, optional shaping penalties (``shaping_reward``; all off by default and in the
 ``paper`` preset): heading error (1 − cos yaw or |yaw|), lateral (squared or absolute) and
 vertical base velocity, roll/pitch, action rate and a termination penalty, a torque-headroom penalty
-(``torque_headroom_term``), and a target speed for the velocity term (``velocity_target``).
+(``torque_headroom_term``), a target speed for the velocity term (``velocity_target``), and an
+aim for the CoG term off the standing height (``cog_aim_in``).
 
 Every function takes plain arrays (numpy or JAX, unbatched or with leading batch axes), so the MJX
 env and the plain-MuJoCo evaluation compute the same numbers with the same code.
@@ -42,6 +43,14 @@ def cog_offset_in(com_height: Array | float, nominal_com_height: Array | float) 
 def cog_deviation_in(com_height: Array, nominal_com_height: Array | float) -> jax.Array:
     """ΔCoG, inches. ``com_height``: [...] whole-body COM z, m; ``nominal_com_height``: m."""
     return jnp.abs(cog_offset_in(jnp.asarray(com_height), nominal_com_height))
+
+
+def cog_aim_deviation_in(
+    com_height: Array, nominal_com_height: Array | float, aim_in: float
+) -> jax.Array:
+    """|COM height − standing COM height − aim|, inches: the CoG term's ΔCoG when it aims
+    ``aim_in`` inches off the standing height (``RewardConfig.cog_aim_in``; − = lower)."""
+    return jnp.abs(cog_offset_in(jnp.asarray(com_height), nominal_com_height) - aim_in)
 
 
 def cog_term(deviation_in: Array, penalty: CogPenalty = "exp") -> jax.Array:
@@ -117,13 +126,15 @@ def compute_reward(
       config: weights and term variants.
 
     Returns:
-      reward [...] and metrics: ``reward/<term>`` (weighted), ``cog_dev_in`` (inches),
+      reward [...] and metrics: ``reward/<term>`` (weighted), ``cog_dev_in`` (inches, from the
+      standing height whatever ``config.cog_aim_in``),
       ``forward_velocity`` (m/s), ``torque_term`` (unweighted τ term).
     """
     deviation = cog_deviation_in(com_height, nominal_com_height)
+    aimed = cog_aim_deviation_in(com_height, nominal_com_height, config.cog_aim_in)
     velocity = velocity_term(forward_velocity, config.velocity_target, config.velocity_kernel)
     torque = torque_term(joint_torque, torque_limits, config.torque_term)
-    terms = {"cog": cog_term(deviation, config.cog_penalty), "velocity": velocity, "torque": torque}
+    terms = {"cog": cog_term(aimed, config.cog_penalty), "velocity": velocity, "torque": torque}
     reward, contributions = combine(terms, config.weights)
     metrics = {f"reward/{name}": value for name, value in contributions.items()}
     metrics.update(
