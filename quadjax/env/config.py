@@ -40,7 +40,7 @@ class RewardConfig:
     """Where the CoG term aims, inches from the standing COM height (− = lower): the term takes
     |COM height − standing height − aim| for ΔCoG; 0 is the paper's. The ΔCoG logged and
     evaluated stays measured from the standing height (docs/joystick.md "Aiming the CoG term
-    lower": trained policies stand ≈ 0.1″ above whatever height the term aims at)."""
+    lower": trained policies have stood ≈ 0.1″ above the height the term aimed at)."""
     velocity_target: float = 0.0
     """0: the velocity term is v itself (the paper); > 0: a target speed, m/s, shaped by
     ``velocity_kernel``."""
