@@ -45,14 +45,6 @@ def cog_deviation_in(com_height: Array, nominal_com_height: Array | float) -> ja
     return jnp.abs(cog_offset_in(jnp.asarray(com_height), nominal_com_height))
 
 
-def cog_aim_deviation_in(
-    com_height: Array, nominal_com_height: Array | float, aim_in: float
-) -> jax.Array:
-    """|COM height − standing COM height − aim|, inches: the CoG term's ΔCoG when it aims
-    ``aim_in`` inches off the standing height (``RewardConfig.cog_aim_in``; − = lower)."""
-    return jnp.abs(cog_offset_in(jnp.asarray(com_height), nominal_com_height) - aim_in)
-
-
 def cog_term(deviation_in: Array, penalty: CogPenalty = "exp") -> jax.Array:
     """CoG term from ΔCoG in inches: exp(−Δ) (paper) or 1 − Δ² (quadratic ablation); 1 at Δ = 0."""
     deviation_in = jnp.asarray(deviation_in)
@@ -130,8 +122,9 @@ def compute_reward(
       standing height whatever ``config.cog_aim_in``),
       ``forward_velocity`` (m/s), ``torque_term`` (unweighted τ term).
     """
-    deviation = cog_deviation_in(com_height, nominal_com_height)
-    aimed = cog_aim_deviation_in(com_height, nominal_com_height, config.cog_aim_in)
+    offset = cog_offset_in(jnp.asarray(com_height), nominal_com_height)
+    deviation = jnp.abs(offset)  # ΔCoG, the metric: from the standing height
+    aimed = jnp.abs(offset - config.cog_aim_in)  # the term's ΔCoG: from its aim (0: the same)
     velocity = velocity_term(forward_velocity, config.velocity_target, config.velocity_kernel)
     torque = torque_term(joint_torque, torque_limits, config.torque_term)
     terms = {"cog": cog_term(aimed, config.cog_penalty), "velocity": velocity, "torque": torque}
