@@ -22,6 +22,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -95,6 +96,7 @@ class Background:
         self._results: dict[str, subprocess.CompletedProcess | BaseException] = {}
         self._proc: subprocess.Popen | None = None
         self._stopped = False
+        self.times: dict[str, tuple[float, float]] = {}  # name: (start, end), time.monotonic()
 
     def add(self, name: str, make_run) -> None:
         if name not in self._runs:
@@ -108,7 +110,9 @@ class Background:
 
     def _lane(self) -> None:
         for name, (kwargs, _) in self._runs.items():
+            start = time.monotonic()
             self._results[name] = self._run(**kwargs)
+            self.times[name] = (start, time.monotonic())
             self._done[name].set()
 
     def _run(self, args, timeout, **kwargs) -> subprocess.CompletedProcess | BaseException:
@@ -145,6 +149,7 @@ class Background:
 
 
 _BACKGROUND = Background()
+_SESSION_START = time.monotonic()
 
 
 def _spot_smoke(directory: Path) -> dict:
@@ -191,6 +196,17 @@ def spot_smoke_run(background) -> Path:
     proc, directory = background.result("spot_smoke")
     assert proc.returncode == 0, proc.stderr[-3000:]
     return directory / "run"
+
+
+def pytest_terminal_summary(terminalreporter):
+    """The background lane's runs, when each started and how long it took (seconds from the
+    session's start): the lane is as likely as the test process to set the suite's wall time."""
+    if not _BACKGROUND.times:
+        return
+    origin = _SESSION_START
+    rows = [f"{name} {start - origin:.0f}+{end - start:.0f} s"
+            for name, (start, end) in _BACKGROUND.times.items()]  # fmt: skip
+    terminalreporter.write_line("background lane (start+duration): " + ", ".join(rows))
 
 
 def pytest_unconfigure(config):
