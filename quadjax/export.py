@@ -9,13 +9,19 @@ config, provenance; ``quadjax.deploy.contract``) in its metadata. ``python -m qu
 evaluates either. Before writing, the exported policy (for ``.onnx``: the written file, run by
 onnxruntime) is checked against the checkpoint's JAX policy on random observations.
 
+``python -m quadjax.export POLICY.npz OUT.onnx`` converts an exported ``.npz`` (the policies that
+docs/results ships, say) to the same policy as one ONNX graph, with the ``.npz``'s contract and
+training provenance; the check then runs against the ``.npz``'s numpy policy, there being no
+checkpoint to compare with.
+
 ``python -m quadjax.export --describe FILE [--json]`` prints the contract of an exported ``.npz``
 or ``.onnx`` (``--json``: as one JSON object).
 
 Exit codes: 0 written (or described); 2 a missing, corrupt or incompatible checkpoint or file, an
 unknown extension, an output path that is a directory, lies in a missing directory or cannot be
-written, or ``onnx`` / ``onnxruntime`` not installed (one line on stderr, nothing written); 1 the
-check failed (or onnxruntime could not run the graph it wrote).
+written, an exported file to convert to anything but ``.onnx``, or ``onnx`` / ``onnxruntime``
+not installed (one line on stderr, nothing written); 1 the check failed (or onnxruntime could
+not run the graph it wrote).
 """
 
 from __future__ import annotations
@@ -36,7 +42,13 @@ import numpy as np
 from quadjax import __version__, checkpoint, provenance
 from quadjax.deploy import contract as contract_lib
 from quadjax.deploy import onnx_policy
-from quadjax.deploy.load import POLICY_SUFFIXES, LoadError, PolicyBundle, policy_from_checkpoint
+from quadjax.deploy.load import (
+    POLICY_SUFFIXES,
+    LoadError,
+    PolicyBundle,
+    load,
+    policy_from_checkpoint,
+)
 from quadjax.deploy.numpy_policy import NumpyPolicy, PolicyFileError
 
 CHECK_TOLERANCE = 1e-5
@@ -89,6 +101,12 @@ def export_provenance(bundle: PolicyBundle, onnx: bool) -> dict[str, Any]:
         training = json.loads(run_file.read_text())
     except (OSError, ValueError):
         training = None
+    return {"training": training, "export": export_record(onnx)}
+
+
+def export_record(onnx: bool) -> dict[str, Any]:
+    """This export's provenance: package versions (with ``onnx`` and ``onnxruntime`` for an ONNX
+    file), the lock, the date."""
     record = provenance.record()
     record["versions"]["quadjax"] = __version__
     for name in ("onnx", "onnxruntime") if onnx else ():
@@ -97,7 +115,7 @@ def export_provenance(bundle: PolicyBundle, onnx: bool) -> dict[str, Any]:
         except importlib.metadata.PackageNotFoundError:
             record["versions"][name] = None
     record["date"] = datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")
-    return {"training": training, "export": record}
+    return record
 
 
 def write_onnx(policy: NumpyPolicy, out: Path, obs: np.ndarray, want: np.ndarray) -> float:
@@ -171,7 +189,11 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m quadjax.export", description=__doc__.split("\n\n")[0])
-    p.add_argument("checkpoint", nargs="?", help="run dir or checkpoint step dir")
+    p.add_argument(
+        "checkpoint",
+        nargs="?",
+        help="run dir, checkpoint step dir, or an exported .npz to convert to .onnx",
+    )
     p.add_argument("out", nargs="?", help="output file: .npz (numpy) or .onnx (ONNX)")
     p.add_argument("--seed-index", type=int, default=0, help="agent of a --num-seeds run")
     p.add_argument("--describe", metavar="FILE",
@@ -198,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     if problem:
         print(f"error: {problem}", file=sys.stderr)
         return 2
+    if Path(args.checkpoint).suffix in POLICY_SUFFIXES:
+        return convert_main(Path(args.checkpoint), out, args.seed_index)
     onnx = out.suffix == ".onnx"
     try:
         if onnx:  # before the checkpoint is read
@@ -229,10 +253,59 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {what} and JAX actions differ by {gap:.2e} > {CHECK_TOLERANCE:g}; "
               f"{out} not written", file=sys.stderr)  # fmt: skip
         return 1
+    print(_written(out, policy, f"max |{what} - JAX| action {gap:.1e}"))
+    return 0
+
+
+def _written(out: Path, policy: NumpyPolicy, check: str) -> str:
     layers = " -> ".join(str(w.shape[0]) for w in policy.kernels)
-    kind = f"ONNX opset {onnx_policy.OPSET}" if onnx else "numpy"
-    print(f"wrote {out} ({kind}; {layers} -> {policy.action_dim}, {bundle.config.ppo.activation}; "
-          f"max |{what} - JAX| action {gap:.1e})")  # fmt: skip
+    kind = f"ONNX opset {onnx_policy.OPSET}" if out.suffix == ".onnx" else "numpy"
+    return f"wrote {out} ({kind}; {layers} -> {policy.action_dim}, {policy.activation}; {check})"
+
+
+def convert_main(source: Path, out: Path, seed_index: int) -> int:
+    """``POLICY.npz OUT.onnx``: the exported policy as one ONNX graph; the exit code."""
+    problem = None
+    if source.suffix == ".onnx":
+        problem = (f"{source} is an ONNX file already; export from the run's checkpoint, or "
+                   f"convert its .npz")  # fmt: skip
+    elif out.suffix != ".onnx":
+        problem = f"{source} is an exported .npz already; name an .onnx OUT to convert it"
+    elif seed_index != 0:
+        problem = "--seed-index picks an agent of a run's checkpoint, not of an exported .npz"
+    if problem:
+        print(f"error: {problem}", file=sys.stderr)
+        return 2
+    try:
+        onnx_policy.require("onnx", "ONNX export")
+        onnx_policy.require("onnxruntime", "ONNX export")
+        bundle = load(source)
+        contract_lib.contract(bundle.policy)
+    except (LoadError, onnx_policy.OnnxUnavailableError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except (KeyError, TypeError) as err:
+        print(f"error: {source} holds no quadjax deployment contract ({err!r})", file=sys.stderr)
+        return 2
+    before = bundle.policy.metadata.get("provenance") or {}
+    record = {**export_record(onnx=True), "converted_from": str(source)}
+    meta = {**bundle.policy.metadata,
+            "provenance": {"training": before.get("training"), "export": record}}  # fmt: skip
+    policy = dataclasses.replace(bundle.policy, metadata=meta)
+    obs = check_observations(policy)
+    try:
+        gap = write_onnx(policy, out, obs, bundle.policy(obs))
+    except OSError as err:
+        print(f"error: cannot write {out} ({err.strerror})", file=sys.stderr)
+        return 2
+    except PolicyFileError as err:
+        print(f"error: {err}; {out} not written", file=sys.stderr)
+        return 1
+    if not gap <= CHECK_TOLERANCE:
+        print(f"error: onnxruntime and numpy actions differ by {gap:.2e} > {CHECK_TOLERANCE:g}; "
+              f"{out} not written", file=sys.stderr)  # fmt: skip
+        return 1
+    print(_written(out, policy, f"max |onnxruntime - numpy| action {gap:.1e}"))
     return 0
 
 

@@ -21,16 +21,20 @@ import pytest
 from quadjax import checkpoint
 from quadjax import eval as eval_cli
 from quadjax import export as export_cli
+from quadjax.config import to_dict
 from quadjax.deploy import onnx_policy
 from quadjax.deploy.contract import SECTIONS
-from quadjax.deploy.load import LoadError, load
+from quadjax.deploy.load import LoadError, env_layout_json, load
 from quadjax.deploy.numpy_policy import NumpyPolicy, from_flax
 from quadjax.ppo.networks import make_networks, make_policy
+from quadjax.presets import preset
 
 ROOT = Path(__file__).resolve().parents[1]
 OBS_DIM, ACT_DIM = 48, 12
 EPISODE_STEPS = 500
 """Control steps of the recorded plain-MuJoCo episodes (10 s)."""
+SHIPPED = ROOT / "docs" / "results" / "joystick_gpu_stand" / "policy_seed0.npz"
+"""A trained joystick-gpu policy that the repository ships as an exported ``.npz``."""
 
 
 def random_policy(activation: str, hidden=(64, 32), seed=0) -> NumpyPolicy:
@@ -161,6 +165,24 @@ def test_bad_policy_files_exit_2_with_one_line(tmp_path, capfd):
     assert "unknown output format '.pt'" in one_line_error(capfd)
     assert export_cli.main([]) == 2
     assert "give CHECKPOINT and OUT" in one_line_error(capfd)
+    # Converting an exported file: only .npz to .onnx, and only of a file with a contract.
+    bare = random_policy("tanh", hidden=(8,))
+    bare = NumpyPolicy(bare.kernels, bare.biases, "tanh", bare.obs_mean, bare.obs_var,
+                       metadata={"config": to_dict(preset("paper")),
+                                 "obs_layout": env_layout_json(preset("paper").env)})  # fmt: skip
+    bare.save(tmp_path / "bare.npz")
+    convert = {
+        (SHIPPED, "p.npz"): "is an exported .npz already; name an .onnx OUT",
+        (foreign, "p.onnx"): "is an ONNX file already",
+        (tmp_path / "absent.npz", "p.onnx"): "no such policy file",
+        (tmp_path / "bare.npz", "p.onnx"): "holds no quadjax deployment contract",
+    }
+    for (source, out), text in convert.items():
+        assert export_cli.main([str(source), str(tmp_path / out)]) == 2, source
+        assert text in one_line_error(capfd), source
+        assert not (tmp_path / out).exists()
+    assert export_cli.main([str(SHIPPED), str(tmp_path / "p.onnx"), "--seed-index", "1"]) == 2
+    assert "not of an exported .npz" in one_line_error(capfd)
 
 
 def test_missing_onnx_package_is_one_line(tmp_path, monkeypatch, capfd):
@@ -176,6 +198,45 @@ def test_missing_onnx_package_is_one_line(tmp_path, monkeypatch, capfd):
     assert export_cli.main(["--describe", str(onnx_file)]) == 2
     one_line_error(capfd)
     assert not (tmp_path / "out.onnx").exists()
+
+
+# ------------------------------------------------------------------------------- conversion
+
+
+def test_a_shipped_npz_converts_to_an_onnx_that_drives_the_course_alike(tmp_path, capsys):
+    """``export POLICY.npz OUT.onnx``: the same policy (a joystick one, 70 inputs with the command
+    last), the same contract and training provenance, the same course in plain MuJoCo."""
+    onnx_file = tmp_path / "joystick.onnx"
+    assert export_cli.main([str(SHIPPED), str(onnx_file)]) == 0
+    assert (
+        "70 -> 200 -> 100 -> 12, tanh; max |onnxruntime - numpy| action" in capsys.readouterr().out
+    )
+    npz, got = export_cli.read_contract(SHIPPED), export_cli.read_contract(onnx_file)
+    assert got["format"].startswith("ONNX, opset 17")
+    assert {k: got[k] for k in SECTIONS if k != "provenance"} == {
+        k: npz[k] for k in SECTIONS if k != "provenance"}  # fmt: skip
+    assert got["observation"]["fields"][-1] | {"units": None, "source": None} == {
+        "name": "command", "slice": [67, 70], "size": 3, "units": None, "source": None}  # fmt: skip
+    assert got["provenance"]["training"] == npz["provenance"]["training"]
+    export = got["provenance"]["export"]
+    assert export["converted_from"] == str(SHIPPED)
+    assert export["versions"]["onnx"] == onnx.__version__
+    # Walk 1 s, step left, turn in place: the two files drive plain MuJoCo alike.
+    schedule = tmp_path / "short.json"
+    schedule.write_text("[[1, 0.8, 0, 0], [1, 0, 0.3, 0], [1, 0, 0, 0.8]]")
+    results = {}
+    for path in (SHIPPED, onnx_file):
+        out = tmp_path / f"{path.suffix[1:]}.json"
+        argv = [str(path), "--command-schedule", str(schedule), "--episodes", "1", "--json",
+                str(out)]  # fmt: skip
+        assert eval_cli.main(argv) == 0
+        results[path.suffix] = json.loads(out.read_text())
+    a, b = results[".onnx"], results[".npz"]
+    assert a["summary"]["falls"] == b["summary"]["falls"] == 0
+    assert a["summary"]["distance_m"] > 0.3  # it walked
+    for key in ("rms_vx", "rms_vy", "rms_wz"):
+        assert a["tracking"]["summary"][key] == pytest.approx(
+            b["tracking"]["summary"][key], rel=1e-3, abs=1e-4), key  # fmt: skip
 
 
 # ------------------------------------------------------------------------------- the run
