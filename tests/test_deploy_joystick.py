@@ -124,6 +124,11 @@ def test_tracking_figures_of_a_hand_made_series():
     assert seg0["stand_drift_m"] == pytest.approx(0.1 * (1.0 - 0.75)) and not seg0["fell"]
     assert (seg1["rms_vx"], seg1["rms_vy"]) == (pytest.approx(0.2), pytest.approx(0.1))
     assert seg1["rms_wz"] == pytest.approx(0.3) and seg1["stand_drift_m"] is None
+    # The signed means of the same samples: v_x short by 0.2 throughout (all bias), v_y and ω_z
+    # wobbling about the command (no bias, all of the RMS the wobble).
+    assert seg1["bias_vx"] == pytest.approx(0.2) and seg0["bias_vx"] == pytest.approx(0.15)
+    assert seg1["bias_vy"] == pytest.approx(0.0) and seg1["bias_wz"] == pytest.approx(0.0)
+    assert seg2["bias_wz"] is None and "bias_vx" not in out["overall"]
     assert seg1["reached"] and seg1["fell"]
     assert not seg2["reached"] and seg2["rms_vx"] is None
     overall = out["overall"]

@@ -11,6 +11,11 @@ figure             definition
 rms_vx, rms_vy     RMS of v_cmd − v over the segment's samples more than ``SETTLE_S`` (0.5 s)
                    after its start; v is the base velocity in the heading frame, m/s
 rms_wz             the same for the yaw rate about world z, rad/s
+bias_vx, bias_vy,  per segment: the mean of v_cmd − v (ω_cmd − ω_z) over the same samples,
+bias_wz            signed (+ = short of the command's positive direction), so that
+                   rms² = bias² + the variance about it: a lag or a steady shortfall shows in
+                   the bias, the gait's wobble in what is left (not pooled "overall", where the
+                   segments' signs would cancel)
 fell               the episode fell during the segment (later segments: ``reached`` false)
 stand_drift_m      zero-command segments: horizontal distance the base moved from the first
                    settled sample to the segment's end, m (None for moving segments)
@@ -41,6 +46,8 @@ SETTLE_S = 0.5
 """Seconds after every command change that the tracking figures leave out."""
 HEIGHT_KEYS = ("cog_dev_in", "cog_offset_in")
 """The per-segment COM height figures (over all of a segment's samples)."""
+BIAS_KEYS = ("bias_vx", "bias_vy", "bias_wz")
+"""The per-segment signed mean tracking errors (over the settled samples)."""
 
 
 class ScheduleError(ValueError):
@@ -215,6 +222,7 @@ def tracking_figures(
         settled = mine & (series["time_s"] - starts[i] > SETTLE_S + 1e-9)
         settled_all |= settled
         row.update(_rms(err[settled]))
+        row.update(_bias(err[settled]))
         for key in HEIGHT_KEYS:
             row[key] = float(np.mean(series[key][mine])) if mine.any() else None
         row["stand_drift_m"] = None
@@ -237,6 +245,12 @@ def _rms(err: np.ndarray) -> dict[str, float | None]:
     return {name: float(v) for name, v in zip(names, values, strict=True)}
 
 
+def _bias(err: np.ndarray) -> dict[str, float | None]:
+    if not len(err):
+        return dict.fromkeys(BIAS_KEYS)
+    return {name: float(v) for name, v in zip(BIAS_KEYS, np.mean(err, axis=0), strict=True)}
+
+
 def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Over episodes: the ``evaluate.summarize`` keys, the mean and worst ``overall`` tracking
     figures, and per segment the mean of each figure over the episodes that reached it."""
@@ -251,7 +265,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         reached = [r["segments"][i] for r in results if r["segments"][i]["reached"]]
         row = {"segment": i, "seconds": seg["seconds"], "command": seg["command"],
                "episodes": len(reached), "falls": sum(s["fell"] for s in reached)}  # fmt: skip
-        for key in (*keys, *HEIGHT_KEYS):
+        for key in (*keys, *BIAS_KEYS, *HEIGHT_KEYS):
             values = [s[key] for s in reached if s[key] is not None]
             row[key] = float(np.mean(values)) if values else None
         segments.append(row)
