@@ -12,7 +12,7 @@ rms_vx, rms_vy     RMS of v_cmd − v over the segment's samples more than ``SET
                    after its start; v is the base velocity in the heading frame, m/s
 rms_wz             the same for the yaw rate about world z, rad/s
 bias_vx, bias_vy,  per segment: the mean of v_cmd − v (ω_cmd − ω_z) over the same samples,
-bias_wz            signed (+ = short of the command's positive direction), so that
+bias_wz            signed (+ = below the command on that axis), so that
                    rms² = bias² + the variance about it: a lag or a steady shortfall shows in
                    the bias, the gait's wobble in what is left (not pooled "overall", where the
                    segments' signs would cancel)
