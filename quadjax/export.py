@@ -33,6 +33,7 @@ import importlib.metadata
 import json
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -236,13 +237,26 @@ def main(argv: list[str] | None = None) -> int:
     obs = check_observations(policy)
     want = jax_actions(bundle.source, obs, args.seed_index)
     gap = float(np.max(np.abs(policy(obs) - want)))
-    what = "numpy"
+    if onnx and gap <= CHECK_TOLERANCE:
+        return _write_checked(policy, out, lambda: write_onnx(policy, out, obs, want),
+                              "onnxruntime", "JAX")  # fmt: skip
+    return _write_checked(policy, out, lambda: _save_within(policy, out, gap), "numpy", "JAX")
+
+
+def _save_within(policy: NumpyPolicy, out: Path, gap: float) -> float:
+    """Save ``policy`` as ``out`` (``.npz``) if ``gap`` is within ``CHECK_TOLERANCE``; ``gap``."""
+    if gap <= CHECK_TOLERANCE:
+        policy.save(out)
+    return gap
+
+
+def _write_checked(
+    policy: NumpyPolicy, out: Path, write: Callable[[], float], what: str, against: str
+) -> int:
+    """Run ``write()`` (it writes ``out`` only within ``CHECK_TOLERANCE`` and returns the largest
+    |``what`` − ``against``| action), report the file or why not; the exit code."""
     try:
-        if onnx and gap <= CHECK_TOLERANCE:
-            what = "onnxruntime"
-            gap = write_onnx(policy, out, obs, want)
-        elif gap <= CHECK_TOLERANCE:
-            policy.save(out)
+        gap = write()
     except OSError as err:
         print(f"error: cannot write {out} ({err.strerror})", file=sys.stderr)
         return 2
@@ -250,17 +264,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}; {out} not written", file=sys.stderr)
         return 1
     if not gap <= CHECK_TOLERANCE:
-        print(f"error: {what} and JAX actions differ by {gap:.2e} > {CHECK_TOLERANCE:g}; "
-              f"{out} not written", file=sys.stderr)  # fmt: skip
+        print(f"error: {what} and {against} actions differ by {gap:.2e} > "
+              f"{CHECK_TOLERANCE:g}; {out} not written", file=sys.stderr)  # fmt: skip
         return 1
-    print(_written(out, policy, f"max |{what} - JAX| action {gap:.1e}"))
-    return 0
-
-
-def _written(out: Path, policy: NumpyPolicy, check: str) -> str:
     layers = " -> ".join(str(w.shape[0]) for w in policy.kernels)
     kind = f"ONNX opset {onnx_policy.OPSET}" if out.suffix == ".onnx" else "numpy"
-    return f"wrote {out} ({kind}; {layers} -> {policy.action_dim}, {policy.activation}; {check})"
+    print(f"wrote {out} ({kind}; {layers} -> {policy.action_dim}, {policy.activation}; "
+          f"max |{what} - {against}| action {gap:.1e})")  # fmt: skip
+    return 0
 
 
 def convert_main(source: Path, out: Path, seed_index: int) -> int:
@@ -293,20 +304,8 @@ def convert_main(source: Path, out: Path, seed_index: int) -> int:
             "provenance": {"training": before.get("training"), "export": record}}  # fmt: skip
     policy = dataclasses.replace(bundle.policy, metadata=meta)
     obs = check_observations(policy)
-    try:
-        gap = write_onnx(policy, out, obs, bundle.policy(obs))
-    except OSError as err:
-        print(f"error: cannot write {out} ({err.strerror})", file=sys.stderr)
-        return 2
-    except PolicyFileError as err:
-        print(f"error: {err}; {out} not written", file=sys.stderr)
-        return 1
-    if not gap <= CHECK_TOLERANCE:
-        print(f"error: onnxruntime and numpy actions differ by {gap:.2e} > {CHECK_TOLERANCE:g}; "
-              f"{out} not written", file=sys.stderr)  # fmt: skip
-        return 1
-    print(_written(out, policy, f"max |onnxruntime - numpy| action {gap:.1e}"))
-    return 0
+    return _write_checked(policy, out, lambda: write_onnx(policy, out, obs, bundle.policy(obs)),
+                          "onnxruntime", "numpy")  # fmt: skip
 
 
 if __name__ == "__main__":

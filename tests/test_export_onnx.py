@@ -6,6 +6,7 @@ recorded observations come from one plain-MuJoCo episode of it.
 """
 
 import ast
+import dataclasses
 import json
 import re
 import shlex
@@ -166,10 +167,9 @@ def test_bad_policy_files_exit_2_with_one_line(tmp_path, capfd):
     assert export_cli.main([]) == 2
     assert "give CHECKPOINT and OUT" in one_line_error(capfd)
     # Converting an exported file: only .npz to .onnx, and only of a file with a contract.
-    bare = random_policy("tanh", hidden=(8,))
-    bare = NumpyPolicy(bare.kernels, bare.biases, "tanh", bare.obs_mean, bare.obs_var,
-                       metadata={"config": to_dict(preset("paper")),
-                                 "obs_layout": env_layout_json(preset("paper").env)})  # fmt: skip
+    paper = preset("paper")
+    meta = {"config": to_dict(paper), "obs_layout": env_layout_json(paper.env)}
+    bare = dataclasses.replace(random_policy("tanh", hidden=(8,)), metadata=meta)
     bare.save(tmp_path / "bare.npz")
     convert = {
         (SHIPPED, "p.npz"): "is an exported .npz already; name an .onnx OUT",
