@@ -1,7 +1,9 @@
 """``python -m quadjax.bench`` at a tiny size on CPU: every section runs, the JSON is complete.
 
-One bench run (raw, trainer, Brax PPO and one lever comparison on the real Spot env) is shared by
-the tests; most of its time is XLA compilation, done in the background while the suite runs.
+One bench run (raw, trainer and one lever comparison on the real Spot env) is shared by the tests;
+most of its time is XLA compilation, done in the background while the suite runs. It leaves Brax
+PPO out (``--skip-brax``): the bench's Brax section runs in tests/test_env_brax.py, which needs a
+Brax start-up of its own anyway.
 """
 
 import json
@@ -19,8 +21,7 @@ from quadjax.env.brax_env import device_put_replicated, ensure_brax_compat
 
 ROOT = Path(__file__).resolve().parents[1]
 REQUIRED = ("device", "num_envs", "raw_env_steps_per_s", "trainer_env_steps_per_s",
-            "brax_env_steps_per_s", "trainer_over_brax", "trainer_over_raw", "trainer_compile_s",
-            "git_commit", "date")  # fmt: skip
+            "trainer_over_raw", "trainer_compile_s", "git_commit", "date")  # fmt: skip
 TINY = ["--num-envs", "4", "--unroll-length", "4", "--num-minibatches", "2", "--num-epochs", "1",
         "--iterations", "2"]  # fmt: skip
 
@@ -29,7 +30,8 @@ def _bench_run(directory):
     """One tiny bench run, with XLA's backend optimizations off to compile faster (the suite's
     XLA_FLAGS, tests/conftest.py): the figures are then meaningless, only their presence and sign
     are checked."""
-    argv = [*TINY, "--json", str(directory / "bench.json"), "--compare", "auto_reset=false"]
+    argv = [*TINY, "--json", str(directory / "bench.json"), "--compare", "auto_reset=false",
+            "--skip-brax"]  # fmt: skip
     return {"args": [sys.executable, "-m", "quadjax.bench", *argv], "cwd": ROOT, "timeout": 1500}
 
 
@@ -40,7 +42,7 @@ BACKGROUND = {"bench": _bench_run}  # runs while the rest of the suite does (tes
 def result(background):
     proc, directory = background.result("bench")
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "trainer / Brax PPO" in proc.stdout
+    assert "quadjax trainer" in proc.stdout and "Brax PPO" not in proc.stdout
     return json.loads((directory / "bench.json").read_text())
 
 
@@ -51,17 +53,16 @@ def test_json_has_every_key_and_sane_ratios(result):
         assert result.get(key) is not None, key
     assert result["device"] == jax.devices()[0].device_kind
     assert result["num_envs"] == 4 and result["minibatch_size"] == 8
-    for key in ("raw_env_steps_per_s", "trainer_env_steps_per_s", "brax_env_steps_per_s",
-                "trainer_over_brax", "trainer_over_raw", "trainer_compile_s"):  # fmt: skip
+    for key in ("raw_env_steps_per_s", "trainer_env_steps_per_s", "trainer_over_raw",
+                "trainer_compile_s"):  # fmt: skip
         assert math.isfinite(result[key]) and result[key] > 0, key
-    rates = (result["trainer_env_steps_per_s"], result["raw_env_steps_per_s"],
-             result["brax_env_steps_per_s"])  # fmt: skip
+    rates = (result["trainer_env_steps_per_s"], result["raw_env_steps_per_s"])
     assert result["trainer_over_raw"] == pytest.approx(rates[0] / rates[1])
-    assert result["trainer_over_brax"] == pytest.approx(rates[0] / rates[2])
-    assert result["brax_evals"] == 0 and result["trainer_finite"]
-    assert result["trainer_f64_values"] == 0
+    # --skip-brax: the Brax figures and ratios stay empty
+    assert result["brax_env_steps_per_s"] is result["trainer_over_brax"] is None
+    assert result["trainer_finite"] and result["trainer_f64_values"] == 0
     assert result["raw_timed_compiles"] == result["trainer_timed_compiles"] == 0
-    assert result["brax_timed_compiles"] == 0 and result["errors"] == []
+    assert result["errors"] == []
 
 
 @pytest.mark.slow

@@ -1,48 +1,34 @@
-"""Brax's own PPO trains the env through the adapter (tiny sizes: a smoke run, not learning)."""
+"""Brax's own PPO trains the env through the adapter, by the bench's Brax section
+(``quadjax.bench.brax_ppo.bench_brax``) at tiny sizes: a smoke run, not learning.
 
-import functools
+The suite's bench run (tests/test_bench.py) leaves Brax out: a Brax start-up is about a minute of
+compilation on the CPU, and this one covers both the adapter and the bench's section.
+"""
 
-import jax
-import numpy as np
+import dataclasses
+import math
+
 import pytest
-from brax.training.agents.ppo import networks as ppo_networks
-from brax.training.agents.ppo import train as ppo
 
+from quadjax.bench.brax_ppo import bench_brax
+from quadjax.bench.measure import Geometry
 from quadjax.env.brax_env import BraxSpotEnv
+from quadjax.env.config import EnvConfig
+from quadjax.env.spot import SpotEnv
 
 
 @pytest.mark.timeout(900)  # all compilation: 54 s idle, 220 s beside a training, > 300 s beside two
-def test_brax_ppo_runs_two_iterations():
-    env = BraxSpotEnv()
-    assert (env.observation_size, env.action_size, env.backend) == (48, 12, "mjx")
-    progress = []
-    make_policy, params, metrics = ppo.train(
-        environment=env,
-        num_timesteps=80,  # 2 training steps of 4 envs × 2 minibatches × 5 steps
-        episode_length=8,  # shorter than a rollout, so Brax's truncation and auto-reset run
-        num_envs=4,
-        batch_size=4,
-        num_minibatches=2,
-        unroll_length=5,
-        num_updates_per_batch=1,
-        num_evals=1,
-        run_evals=False,
-        use_pmap_on_reset=False,
-        normalize_observations=True,
-        network_factory=functools.partial(
-            ppo_networks.make_ppo_networks,
-            policy_hidden_layer_sizes=(16,),
-            value_hidden_layer_sizes=(16,),
-        ),
-        seed=0,
-        progress_fn=lambda step, m: progress.append((step, m)),
-    )
-    assert progress and progress[-1][0] >= 80
-    for name in ("training/policy_loss", "training/v_loss", "training/entropy_loss"):
-        assert np.isfinite(float(metrics[name])), name
-    leaves = jax.tree.leaves(params)
-    assert leaves and all(np.all(np.isfinite(np.asarray(x))) for x in leaves)
-    policy = make_policy(params, deterministic=True)
-    obs = np.zeros((1, 48), np.float32)
-    action, _ = policy(obs, jax.random.PRNGKey(0))
-    assert action.shape == (1, 12) and np.all(np.abs(np.asarray(action)) <= 1.0)
+def test_brax_ppo_trains_the_env_through_the_bench_section():
+    # Episodes of 8 steps, shorter than Brax's 2 epochs of 5-step rollouts: its truncation and
+    # auto-reset run.
+    env = SpotEnv(EnvConfig(episode_length=8))
+    adapter = BraxSpotEnv(env=env)
+    assert (adapter.observation_size, adapter.action_size, adapter.backend) == (48, 12, "mjx")
+    geo = Geometry(num_envs=4, unroll_length=5, num_minibatches=2, num_epochs=1, iterations=1)
+    ppo = dataclasses.replace(geo.ppo(), actor_hidden=(16,), critic_hidden=(16,))
+    row = bench_brax(env, ppo, geo.iterations)
+    assert row["brax_finite"] is True  # the final parameters and losses
+    for key in ("brax_env_steps_per_s", "brax_epoch_env_steps_per_s", "brax_startup_s"):
+        assert math.isfinite(row[key]) and row[key] > 0, key
+    assert row["brax_total_s"] > row["brax_startup_s"] and row["brax_evals"] == 0
+    assert row["brax_timed_compiles"] == 0  # Brax's epochs after the first compile nothing

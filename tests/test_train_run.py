@@ -176,7 +176,8 @@ def test_sigkill_mid_run_resumes_from_last_checkpoint(tmp_path):
             proc.kill()
     killed_at = checkpoint.locate(tmp_path)[1]
     assert 3 <= killed_at < 60
-    done = run_cli(["--resume", "--run-dir", str(tmp_path)])
+    # The resume checkpoints less often (a resumable flag): a save costs ~0.3 s, the iteration ms.
+    done = run_cli(["--resume", "--run-dir", str(tmp_path), "--checkpoint-every", "20"])
     assert done.returncode == 0, done.stderr[-2000:]
     assert f"resuming from iteration {killed_at}" in done.stderr
     assert [r["iteration"] for r in rows(tmp_path)] == list(range(1, 61))

@@ -15,7 +15,7 @@ Timing. ``num_evals`` is set so that Brax runs ``iterations + 1`` training epoch
 False (no eval rollouts at all), and ``progress_fn`` records a timestamp after each epoch. The
 first epoch includes Brax's compilation; the rate is taken over the later ones, so it includes
 the host work Brax does between epochs. Brax's own ``training/sps`` (the jitted epoch alone) is
-reported too.
+reported too. ``brax_finite`` says whether Brax's final parameters and losses are finite.
 
 Compatibility. Brax 0.14.2 calls ``jax.device_put_replicated``, which jax 0.10 turned into an
 error and jax 0.11 removed. ``quadjax.env.brax_env.ensure_brax_compat`` installs, only when the
@@ -35,6 +35,9 @@ import numpy as np
 from quadjax.bench.measure import compiles
 from quadjax.env.brax_env import ensure_brax_compat
 from quadjax.ppo.config import PPOConfig
+
+LOSSES = ("training/policy_loss", "training/v_loss", "training/entropy_loss")
+"""Brax's training losses in the metrics ``train`` returns (checked by ``brax_finite``)."""
 
 
 def bench_brax(env: Any, ppo: PPOConfig, iterations: int, seed: int = 0) -> dict[str, Any]:
@@ -69,7 +72,7 @@ def bench_brax(env: Any, ppo: PPOConfig, iterations: int, seed: int = 0) -> dict
 
     compiles()  # start counting before Brax compiles anything
     t0 = time.perf_counter()
-    brax_ppo.train(
+    _, params, metrics = brax_ppo.train(
         environment=BraxSpotEnv(env=env),
         num_timesteps=epochs * steps_per_epoch,
         num_envs=B,
@@ -110,4 +113,13 @@ def bench_brax(env: Any, ppo: PPOConfig, iterations: int, seed: int = 0) -> dict
         "brax_total_s": total_s,
         "brax_evals": 0,
         "brax_shim_installed": shimmed,
+        "brax_finite": _finite(params, metrics),
     }
+
+
+def _finite(params: Any, metrics: dict[str, Any]) -> bool:
+    """Brax's final parameters and training losses all finite (as ``trainer_finite`` for ours)."""
+    import jax
+
+    values = [*jax.tree.leaves(params), *(metrics[k] for k in LOSSES)]
+    return all(bool(np.all(np.isfinite(np.asarray(x)))) for x in values)
