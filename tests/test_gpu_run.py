@@ -29,21 +29,25 @@ def _tiny_gpu_run(directory):
     return {"args": argv, "env": env, "timeout": 600}
 
 
-BACKGROUND = {"tiny_gpu_run": _tiny_gpu_run}  # runs while the rest of the suite does (conftest.py)
-BACKGROUND_LAST = True  # the last background run: its one reader only checks files
-
-
-def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(tmp_path):
-    """tools/gpu_paper.sh --tiny, one run at a time, stopped at a 10 s deadline: the plumbing
-    (setup, deadline, one pack per run, summary), not the training (tests/test_notebooks.py). In
-    this process, not the background lane: the lane is the suite's critical path, and this test
-    runs while the lane's last run does."""
+def _tiny_gpu_paper(directory):
+    """tools/gpu_paper.sh --tiny, one run at a time, stopped at a 10 s deadline."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
                GPU_PAPER_DEADLINE_S="10", GPU_PAPER_JOBS="1",
-               GPU_PAPER_RUNS=str(tmp_path / "runs"))  # fmt: skip
-    argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(tmp_path / "out"), "--tiny"]
-    proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
-    out = tmp_path / "out"
+               GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
+    argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(directory / "out"), "--tiny"]
+    return {"args": argv, "env": env, "timeout": 600}
+
+
+# Both run while the rest of the suite does (conftest.py), last: their readers only check files.
+BACKGROUND = {"tiny_gpu_paper": _tiny_gpu_paper, "tiny_gpu_run": _tiny_gpu_run}
+BACKGROUND_LAST = True
+
+
+def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(background):
+    """The plumbing of tools/gpu_paper.sh (setup, deadline, one pack per run, summary), not the
+    training (tests/test_notebooks.py)."""
+    proc, directory = background.result("tiny_gpu_paper")
+    out = directory / "out"
     files = sorted(p.name for p in out.iterdir())
     assert len(files) <= 8 and all((out / f).is_file() for f in files), files
     assert {"card.txt", "paper.log", "summary.json"} <= set(files)
