@@ -226,8 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     onnx = out.suffix == ".onnx"
     try:
         if onnx:  # before the checkpoint is read
-            onnx_policy.require("onnx", "ONNX export")
-            onnx_policy.require("onnxruntime", "ONNX export")
+            _require_onnx()
         bundle = policy_from_checkpoint(args.checkpoint, args.seed_index)
     except (LoadError, onnx_policy.OnnxUnavailableError) as err:
         print(f"error: {err}", file=sys.stderr)
@@ -241,6 +240,13 @@ def main(argv: list[str] | None = None) -> int:
         return _write_checked(policy, out, lambda: write_onnx(policy, out, obs, want),
                               "onnxruntime", "JAX")  # fmt: skip
     return _write_checked(policy, out, lambda: _save_within(policy, out, gap), "numpy", "JAX")
+
+
+def _require_onnx() -> None:
+    """``OnnxUnavailableError`` unless both ``onnx`` (to build) and ``onnxruntime`` (to check the
+    written graph) import."""
+    onnx_policy.require("onnx", "ONNX export")
+    onnx_policy.require("onnxruntime", "ONNX export")
 
 
 def _save_within(policy: NumpyPolicy, out: Path, gap: float) -> float:
@@ -288,8 +294,7 @@ def convert_main(source: Path, out: Path, seed_index: int) -> int:
         print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
-        onnx_policy.require("onnx", "ONNX export")
-        onnx_policy.require("onnxruntime", "ONNX export")
+        _require_onnx()
         bundle = load(source)
         contract_lib.contract(bundle.policy)
     except (LoadError, onnx_policy.OnnxUnavailableError) as err:

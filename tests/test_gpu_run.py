@@ -17,25 +17,27 @@ ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
 
+def _tiny(script: str, directory, **env: str) -> dict:
+    """A background run of ``bash tools/SCRIPT DIR/out --tiny`` with this venv's python first on
+    PATH and ``env`` added."""
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", **env)
+    argv = ["bash", str(ROOT / "tools" / script), str(directory / "out"), "--tiny"]
+    return {"args": argv, "env": env, "timeout": 600}
+
+
 def _tiny_gpu_run(directory):
     """tools/gpu_run.sh --tiny with two vmapped seeds, bench, ablation and scaling left out (the
     ablation is more trainings of the same command; its plumbing is checked by hand), and the
     train step's deadline set by GPU_RUN_DEADLINES and two extra arguments by GPU_RUN_TRAIN_ARGS."""
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_RUN_SKIP="bench ablation joystick scaling", GPU_SEEDS="2",
-               GPU_RUN_DEADLINES="120 300 240",
-               GPU_RUN_TRAIN_ARGS="--std-max 2.0 --std-max-final 1.5")  # fmt: skip
-    argv = ["bash", str(ROOT / "tools/gpu_run.sh"), str(directory / "out"), "--tiny"]
-    return {"args": argv, "env": env, "timeout": 600}
+    return _tiny("gpu_run.sh", directory, GPU_RUN_SKIP="bench ablation joystick scaling",
+                 GPU_SEEDS="2", GPU_RUN_DEADLINES="120 300 240",
+                 GPU_RUN_TRAIN_ARGS="--std-max 2.0 --std-max-final 1.5")  # fmt: skip
 
 
 def _tiny_gpu_paper(directory):
     """tools/gpu_paper.sh --tiny, one run at a time, stopped at a 10 s deadline."""
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}",
-               GPU_PAPER_DEADLINE_S="10", GPU_PAPER_JOBS="1",
-               GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
-    argv = ["bash", str(ROOT / "tools/gpu_paper.sh"), str(directory / "out"), "--tiny"]
-    return {"args": argv, "env": env, "timeout": 600}
+    return _tiny("gpu_paper.sh", directory, GPU_PAPER_DEADLINE_S="10", GPU_PAPER_JOBS="1",
+                 GPU_PAPER_RUNS=str(directory / "runs"))  # fmt: skip
 
 
 # Both run while the rest of the suite does (conftest.py), last: their readers only check files.
