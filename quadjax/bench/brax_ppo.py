@@ -30,6 +30,7 @@ import math
 import time
 from typing import Any
 
+import jax
 import numpy as np
 
 from quadjax.bench.measure import compiles
@@ -119,7 +120,5 @@ def bench_brax(env: Any, ppo: PPOConfig, iterations: int, seed: int = 0) -> dict
 
 def _finite(params: Any, metrics: dict[str, Any]) -> bool:
     """Brax's final parameters and training losses all finite (as ``trainer_finite`` for ours)."""
-    import jax
-
     values = [*jax.tree.leaves(params), *(metrics[k] for k in LOSSES)]
     return all(bool(np.all(np.isfinite(np.asarray(x)))) for x in values)
