@@ -82,6 +82,23 @@ def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
     assert all(key in value for value, key in zip(missed.values(), keys, strict=True))
 
 
+def test_the_committed_aim_results_meet_the_bounds_on_three_seeds_and_not_on_six():
+    """docs/joystick.md "Aiming the CoG term lower": the aim's first three seeds meet every bound
+    (ω_z at 40 ms with 9.8 % of it to spare, short of the 10 % a preset keeps); of the three
+    seeds of ``--seed 1``, seed 2 barely turns right in place, so the nominal ω_z is missed."""
+    aim = ROOT / "docs/results/joystick_gpu_aim"
+    table, ok = jt.report([aim], "gpu")
+    assert ok and "**" not in table.replace("**worst**", "")
+    table, ok = jt.report([aim], "gpu", margin=0.1)
+    missed = [line for line in table.splitlines() if "**worst**" in line and "met (" not in line]
+    assert not ok and len(missed) == 1 and "rms_wz 0.1127: 10% spare" in missed[0]
+    assert missed[0].startswith("| latency 40 ms, 20 courses |")
+    table, ok = jt.report([aim, aim / "seed1"], "gpu")
+    nominal = [line for line in table.splitlines() if line.startswith("| nominal |")]
+    assert not ok and "rms_wz 0.2623 > 0.125" in nominal[-1]
+    assert "| seed1/2 | 0 / 2 | 0.042 | 0.031 | 0.262 |" in table
+
+
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
 # a result file with one summary, as the real evaluation does.
 FAKE_EVAL = """import json, sys
