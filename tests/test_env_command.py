@@ -32,6 +32,23 @@ def test_samples_stay_in_the_ranges_with_a_share_of_zeros():
     assert np.asarray(command.sample(keys[0], CommandConfig(zero_share=1.0))).tolist() == [0, 0, 0]
 
 
+def test_a_share_of_turns_in_place_zeroes_only_the_linear_part_of_those_draws():
+    keys = jax.random.split(jax.random.PRNGKey(0), 4000)
+    turning = CommandConfig(enabled=True, zero_share=0.25, turn_share=0.2)
+    draws = np.asarray(jax.vmap(lambda k: command.sample(k, turning))(keys))
+    plain = np.asarray(jax.vmap(lambda k: command.sample(k, CONFIG))(keys))
+    zero = np.all(draws == 0.0, axis=1)
+    turn = np.all(draws[:, :2] == 0.0, axis=1) & ~zero
+    assert abs(zero.mean() - 0.25) < 0.03 and abs(turn.mean() - 0.2) < 0.03
+    # The same uniform number decides both: the zero draws and the others are those of before,
+    # a turn keeps its draw's ω_z and drops its v_x, v_y.
+    np.testing.assert_array_equal(zero, np.all(plain == 0.0, axis=1))
+    np.testing.assert_array_equal(draws[~turn], plain[~turn])
+    np.testing.assert_array_equal(draws[turn, 2], plain[turn, 2])
+    assert draws[turn, 2].min() < -0.9 and draws[turn, 2].max() > 0.9  # the whole ω_z range
+    assert np.all(np.linalg.norm(plain[turn, :2], axis=1) > 0)  # they were moving draws
+
+
 def test_resampling_happens_only_on_the_interval():
     old, key = jnp.asarray([0.3, 0.1, -0.2]), jax.random.PRNGKey(1)
     fresh = command.sample(key, CONFIG)
@@ -143,6 +160,7 @@ def test_still_is_the_legs_speed_only_while_told_to_stand():
 
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
+                {"turn_share": -0.1}, {"zero_share": 0.8, "turn_share": 0.3},
                 {"linear_sigma": 0.0}, {"angular_weight": -1.0},
                 {"progress_weight": -0.1}, {"standing_weight": -1.0},
                 {"pose_weight": -0.5}, {"still_weight": -0.01}):  # fmt: skip

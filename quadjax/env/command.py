@@ -39,13 +39,17 @@ COMMAND_SIZE = 3
 
 
 def sample(key: jax.Array, config: CommandConfig) -> jax.Array:
-    """[3] a command ~ U(ranges), or zero with probability ``zero_share``."""
+    """[3] a command ~ U(ranges); zero with probability ``zero_share``, and a turn in place
+    (v_x = v_y = 0) with probability ``turn_share``, both decided by one uniform number."""
     key_zero, key_value = jax.random.split(key)
     low = jnp.asarray([config.vx_range[0], config.vy_range[0], config.wz_range[0]], jnp.float32)
     high = jnp.asarray([config.vx_range[1], config.vy_range[1], config.wz_range[1]], jnp.float32)
     value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
-    stand = jax.random.uniform(key_zero, ()) < config.zero_share
-    return jnp.where(stand, 0.0, value)
+    u = jax.random.uniform(key_zero, ())
+    if config.turn_share:
+        turn = (u >= config.zero_share) & (u < config.zero_share + config.turn_share)
+        value = jnp.where(turn, value * jnp.asarray([0.0, 0.0, 1.0]), value)
+    return jnp.where(u < config.zero_share, 0.0, value)
 
 
 def resample(

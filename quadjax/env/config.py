@@ -227,6 +227,11 @@ class CommandConfig:
     """Yaw-rate command ~ U[low, high], rad/s (+ = turn left)."""
     zero_share: float = 0.15
     """Share of the draws that are the zero command (stand still)."""
+    turn_share: float = 0.0
+    """Share of the draws that are a turn in place: (0, 0, ω_z), ω_z ~ U(``wz_range``). Beside
+    ``zero_share`` (the two add up to at most 1); 0: none beyond the uniform draws (whose
+    ‖v_xy‖ is rarely near 0). Decided by the same uniform number as the zero command, so at 0
+    the draws are those of before the option."""
     resample_s: float = 5.0
     """A new command every this many seconds of an episode (0: one command per episode)."""
     linear_weight: float = 1.0
@@ -259,6 +264,10 @@ class CommandConfig:
                 raise ValueError(f"command {name} must satisfy low <= high, got {low, high}")
         if not 0 <= self.zero_share <= 1:
             raise ValueError(f"command zero_share must lie in [0, 1], got {self.zero_share}")
+        if not 0 <= self.turn_share <= 1 - self.zero_share:
+            raise ValueError(
+                f"command turn_share must lie in [0, 1 - zero_share], got {self.turn_share}"
+            )
         if self.resample_s < 0:
             raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
         weights = (self.linear_weight, self.angular_weight, self.progress_weight,
