@@ -203,6 +203,17 @@ def test_missing_onnx_package_is_one_line(tmp_path, monkeypatch, capfd):
 # ------------------------------------------------------------------------------- conversion
 
 
+def test_a_conversion_past_the_tolerance_exits_1_and_writes_nothing(tmp_path, monkeypatch, capfd):
+    """The check after writing: onnxruntime's actions further than ``CHECK_TOLERANCE`` from the
+    numpy policy's (made so here by a tolerance below any gap) leave no file, temporary or not."""
+    monkeypatch.setattr(export_cli, "CHECK_TOLERANCE", -1.0)
+    capfd.readouterr()
+    assert export_cli.main([str(SHIPPED), str(tmp_path / "p.onnx")]) == 1
+    line = one_line_error(capfd)
+    assert "onnxruntime and numpy actions differ by" in line and "p.onnx not written" in line
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_shipped_npz_converts_to_an_onnx_that_drives_the_course_alike(tmp_path, capsys):
     """``export POLICY.npz OUT.onnx``: the same policy (a joystick one, 70 inputs with the command
     last), the same contract and training provenance, the same course in plain MuJoCo."""
