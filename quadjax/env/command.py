@@ -46,8 +46,8 @@ def sample(key: jax.Array, config: CommandConfig) -> jax.Array:
     high = jnp.asarray([config.vx_range[1], config.vy_range[1], config.wz_range[1]], jnp.float32)
     value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
     u = jax.random.uniform(key_zero, ())
-    if config.turn_share:
-        turn = (u >= config.zero_share) & (u < config.zero_share + config.turn_share)
+    if config.turn_share:  # below zero_share the zero command wins anyway
+        turn = u < config.zero_share + config.turn_share
         value = jnp.where(turn, value * jnp.asarray([0.0, 0.0, 1.0]), value)
     return jnp.where(u < config.zero_share, 0.0, value)
 
