@@ -23,7 +23,7 @@ import pytest
 from quadjax.deploy.gym_env import SpotGymEnv
 from quadjax.env import EnvConfig, RandomizeConfig, SpotEnv
 
-EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
+EXTRAS = ("projected_gravity", "last_action", "foot_contacts", "earlier_actions")
 CONFIG = EnvConfig(randomize=RandomizeConfig(enabled=False), obs_extras=EXTRAS)
 CONTACTS = slice(48 + 3 + 12, 48 + 3 + 12 + 4)  # binary flags: may flip at a touchdown instant
 SECONDS = 1.0
@@ -85,11 +85,17 @@ def test_mujoco_follows_mjx_for_one_second(mjx_run):
     np.testing.assert_allclose(reward, mjx_reward, atol=REWARD_TOL, rtol=0)
     # The observation the policy sees: joint angles tightly, the rest relative to its scale.
     np.testing.assert_allclose(obs[:, :12], mjx_obs[:, :12], atol=POS_TOL, rtol=0)
-    assert obs.shape[1] == 48 + 3 + 12 + 4
+    assert obs.shape[1] == 48 + 3 + 12 + 4 + 24
     continuous = np.r_[0 : CONTACTS.start]
     scale = np.abs(mjx_obs[:, continuous]).max(axis=0) + 1e-3
     assert np.max(np.abs(obs[:, continuous] - mjx_obs[:, continuous]) / scale) < 0.05
-    np.testing.assert_allclose(obs[:, 51:63], actions(CONFIG), atol=1e-6)  # the last action
+    acts = actions(CONFIG)
+    np.testing.assert_allclose(obs[:, 51:63], acts, atol=1e-6)  # the last action
+    # The two before it, newer first, zeros before the first steps: the same in both simulators.
+    earlier = np.concatenate([np.zeros((1, 12)), acts[:-1]])
+    earlier = np.concatenate([earlier, np.concatenate([np.zeros((1, 12)), earlier[:-1]])], axis=1)
+    np.testing.assert_allclose(obs[:, CONTACTS.stop :], earlier, atol=1e-6)
+    np.testing.assert_array_equal(obs[:, CONTACTS.stop :], mjx_obs[:, CONTACTS.stop :])
     assert 0 < mjx_obs[:, CONTACTS].mean() < 1  # feet lift and land
     assert np.mean(obs[:, CONTACTS] == mjx_obs[:, CONTACTS]) >= 0.95
 

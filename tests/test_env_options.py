@@ -12,7 +12,8 @@ from quadjax.env import obs as obs_lib
 from quadjax.env.brax_env import BraxSpotEnv
 from quadjax.env.config import CommandConfig, RandomizeConfig, RewardConfig
 
-EXTRAS = ("projected_gravity", "last_action", "foot_contacts")
+EXTRAS = ("projected_gravity", "last_action", "foot_contacts", "earlier_actions")
+LAST, EARLIER = slice(51, 63), slice(67, 91)
 
 
 @pytest.fixture(scope="module")
@@ -43,11 +44,13 @@ def start(env):
 
 
 def test_observation_has_the_extras_in_order(env, start):
-    assert env.observation_size == 48 + 3 + 12 + 4 + 3 == obs_lib.observation_size(EXTRAS) + 3
+    size = 48 + 3 + 12 + 4 + 24 + 3
+    assert env.observation_size == size == obs_lib.observation_size(EXTRAS) + 3
     assert start.obs.shape == (env.observation_size,)
-    gravity, last, feet = start.obs[48:51], start.obs[51:63], start.obs[63:67]
+    gravity, feet = start.obs[48:51], start.obs[63:67]
     np.testing.assert_allclose(gravity, [0.0, 0.0, -1.0], atol=0.05)  # standing level
-    np.testing.assert_array_equal(last, 0.0)  # no action yet
+    np.testing.assert_array_equal(start.obs[LAST], 0.0)  # no action yet
+    np.testing.assert_array_equal(start.obs[EARLIER], 0.0)
     np.testing.assert_array_equal(feet, 1.0)  # all four feet on the ground at home
     assert set(start.metrics) == set(env.metric_names)
     assert {"reward/heading", "reward/action_rate", "reward/termination"} <= set(env.metric_names)
@@ -62,8 +65,22 @@ def test_one_step_of_latency_applies_the_previous_action(env, step, start):
     s2 = step(s1, a2)
     np.testing.assert_allclose(s2.data.ctrl, env.action_to_ctrl(a1), atol=1e-6)
     # The observation shows the policy's own last action, not the delayed one.
-    np.testing.assert_allclose(s2.obs[51:63], a2, atol=1e-6)
+    np.testing.assert_allclose(s2.obs[LAST], a2, atol=1e-6)
     np.testing.assert_allclose(s2.action_history[0], a2, atol=1e-6)
+
+
+def test_the_earlier_actions_are_the_two_before_the_last(env, step, start):
+    # Latency 1 needs one row of history; the extra keeps three, newest first.
+    assert env.history_len == 3 == start.action_history.shape[0]
+    a1, a2, a3, a4 = (jnp.full(12, v) for v in (0.1, 0.2, 0.3, 0.4))
+    s1 = step(start, a1)
+    np.testing.assert_allclose(s1.obs[EARLIER], np.zeros(24), atol=1e-6)
+    s2 = step(s1, a2)
+    np.testing.assert_allclose(s2.obs[EARLIER], np.r_[a1, np.zeros(12)], atol=1e-6)
+    s4 = step(step(s2, a3), a4)
+    np.testing.assert_allclose(s4.obs[LAST], a4, atol=1e-6)
+    np.testing.assert_allclose(s4.obs[EARLIER], np.r_[a3, a2], atol=1e-6)
+    np.testing.assert_allclose(s4.action_history, jnp.stack([a4, a3, a2]), atol=1e-6)
 
 
 def test_zero_latency_applies_the_action_now(env, step, start):
@@ -130,7 +147,8 @@ def test_a_new_episode_forgets_the_actions(env, step, start):
     s1 = step(ended, jnp.full(12, 0.5))
     assert float(s1.truncated) == 1.0
     np.testing.assert_array_equal(s1.action_history, 0.0)
-    np.testing.assert_array_equal(s1.obs[51:63], 0.0)
+    np.testing.assert_array_equal(s1.obs[LAST], 0.0)
+    np.testing.assert_array_equal(s1.obs[EARLIER], 0.0)
 
 
 def test_commands_are_observed_resampled_and_redrawn_at_reset(env, step, start):

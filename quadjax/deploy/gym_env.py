@@ -144,7 +144,7 @@ class SpotGymEnv(gymnasium.Env):
         self._evaluate = jax.jit(self._evaluate_fn)
         self.params = randomize_lib.nominal_params(self.targets)
         self._step_count = 0
-        self._last_action = np.zeros(SpotEnv.action_size, np.float32)
+        self._actions = np.zeros((self.sim.history_len, SpotEnv.action_size), np.float32)
         self.obs_noise = obs_noise
         self.motor_strength = motor_strength
         # The action whose targets are the home pose: what the latency queue holds at reset.
@@ -193,14 +193,14 @@ class SpotGymEnv(gymnasium.Env):
     # ---------------------------------------------------------------- pure pieces (jitted)
 
     def _evaluate_fn(
-        self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com, last_action, command
+        self, qpos, qvel, actuator_force, sensordata, com_height, nominal_com, actions, command
     ):
         """Observation (with the config's extras and the command), reward, metrics and fall flag
-        of the current ``MjData`` arrays; ``last_action`` [12] is the policy's previous action,
-        ``command`` [3] the command (read with commands on)."""
+        of the current ``MjData`` arrays; ``actions`` [history_len, 12] are the policy's latest
+        actions, newest first, ``command`` [3] the command (read with commands on)."""
         idx = self.index
         obs = obs_lib.observation_from_arrays(qpos, qvel, actuator_force, sensordata, idx)
-        obs = self.sim.with_command(self.sim._with_extras(obs, sensordata, last_action), command)
+        obs = self.sim.with_command(self.sim._with_extras(obs, sensordata, actions), command)
         rew, metrics = reward.compute_reward(
             com_height=com_height,
             nominal_com_height=nominal_com,
@@ -220,7 +220,7 @@ class SpotGymEnv(gymnasium.Env):
         d, idx = self.data, self.index
         obs, rew, metrics, fallen = self._evaluate(
             d.qpos, d.qvel, d.actuator_force, d.sensordata,
-            d.subtree_com[idx.base_body_id, 2], self.params.com_height, self._last_action,
+            d.subtree_com[idx.base_body_id, 2], self.params.com_height, self._actions,
             self.command,
         )  # fmt: skip
         obs = np.array(obs, np.float32)  # a writable copy
@@ -307,7 +307,7 @@ class SpotGymEnv(gymnasium.Env):
         d.ctrl[idx.actuator_ids] = idx.home_ctrl
         mujoco.mj_forward(self.model, d)
         self._step_count = 0
-        self._last_action = np.zeros(SpotEnv.action_size, np.float32)
+        self._actions = np.zeros_like(self._actions)
         self._queue = action_delay.initial_queue(self.latency_steps, self.home_action)
         obs, _, _, _ = self._read()
         if self.push is not None:  # after the state and observation draws, which it leaves alone
@@ -326,7 +326,8 @@ class SpotGymEnv(gymnasium.Env):
         action = np.clip(np.asarray(action, np.float32), -1.0, 1.0)
         applied, self._queue = action_delay.delay(self._queue, action)
         d.ctrl[idx.actuator_ids] = np.asarray(self._to_ctrl(applied))
-        self._last_action = action  # the policy's own action, as the training observation
+        # The policy's own actions, newest first, as the training observation shows them.
+        self._actions = np.concatenate([action[None], self._actions[:-1]])
         warnings_before = int(d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
         t0 = self._step_count * self.config.ctrl_dt
         for k in range(self.config.n_substeps):

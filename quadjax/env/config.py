@@ -13,8 +13,9 @@ from typing import Literal
 CogPenalty = Literal["exp", "quadratic"]
 TorqueTerm = Literal["normalized", "literal"]
 VelocityKernel = Literal["cap", "peak", "exp"]
-ObsExtra = Literal["projected_gravity", "last_action", "foot_contacts"]
-OBS_EXTRAS: tuple[str, ...] = ("projected_gravity", "last_action", "foot_contacts")
+ObsExtra = Literal["projected_gravity", "last_action", "foot_contacts", "earlier_actions"]
+OBS_EXTRAS: tuple[str, ...] = ("projected_gravity", "last_action", "foot_contacts",
+                               "earlier_actions")  # fmt: skip
 """Optional observation fields, appended after the paper's 48 in this order."""
 ActionMode = Literal["residual", "paper"]
 ResetMode = Literal["fresh", "cached"]
@@ -321,7 +322,8 @@ class EnvConfig:
     ``SpotEnv.refresh_start`` (the trainer calls it once per rollout), n forward passes per step."""
     obs_extras: tuple[ObsExtra, ...] = ()
     """Observation fields beyond the paper's 48 (any of ``projected_gravity`` [3], ``last_action``
-    [12], ``foot_contacts`` [4]); appended in the fixed order of ``OBS_EXTRAS``."""
+    [12], ``foot_contacts`` [4], ``earlier_actions`` [24]: the two actions before the last);
+    appended in the fixed order of ``OBS_EXTRAS``."""
     action_latency_max: int = 0
     """Action latency in training: each episode draws L ~ U{0, …, max} and the PD targets of step
     t come from the action of step t − L (0: none, the paper)."""

@@ -103,6 +103,13 @@ EXTRA_LAYOUT: tuple[ObsField, ...] = (
     ObsField("projected_gravity", 3, "1", "gravity direction, base frame, from `orientation`"),
     ObsField("last_action", 12, "1", "the policy's previous action in [−1, 1] (0 after reset)"),
     ObsField("foot_contacts", 4, "1", "1 where a foot's touch sensor reads > 0 (fl, fr, hl, hr)"),
+    ObsField(
+        "earlier_actions",
+        24,
+        "1",
+        "the policy's two actions before `last_action`, newer "
+        "first (0 after reset): with it, every action a latency of ≤ 3 steps holds back",
+    ),
 )
 """Optional fields (``EnvConfig.obs_extras``), appended after the 48 in this order."""
 
@@ -120,12 +127,17 @@ def observation_size(extras: tuple[str, ...] = ()) -> int:
     return OBS_SIZE + sum(_EXTRA_SIZES[name] for name in extras)
 
 
+EARLIER_ACTIONS = 2
+"""Actions before the last one that the ``earlier_actions`` extra shows."""
+
+
 def observation_extras(
-    sensordata: Array, last_action: Array, index: SpotIndex, extras: tuple[str, ...]
+    sensordata: Array, actions: Array, index: SpotIndex, extras: tuple[str, ...]
 ) -> jax.Array:
     """The extras of one environment, concatenated in ``EXTRA_LAYOUT`` order: [k].
 
-    ``sensordata``: [nsensordata]; ``last_action``: [12]; ``extras``: names in layout order
+    ``sensordata``: [nsensordata]; ``actions``: [H, 12] the policy's latest actions, newest first
+    (H ≥ 1, ≥ 1 + ``EARLIER_ACTIONS`` with ``earlier_actions``); ``extras``: names in layout order
     (``EnvConfig.ordered_obs_extras``).
     """
     from quadjax.env.reward import projected_gravity  # reward imports nothing from here
@@ -136,7 +148,9 @@ def observation_extras(
         if name == "projected_gravity":
             parts.append(projected_gravity(sensordata[sensor["orientation"]]))
         elif name == "last_action":
-            parts.append(jnp.asarray(last_action))
+            parts.append(jnp.asarray(actions[0]))
+        elif name == "earlier_actions":
+            parts.append(jnp.asarray(actions[1 : 1 + EARLIER_ACTIONS]).reshape(-1))
         elif name == "foot_contacts":
             touch = jnp.stack([sensordata[sensor[f"{leg}_contact"]][0] for leg in LEG_NAMES])
             parts.append((touch > 0).astype(jnp.float32))

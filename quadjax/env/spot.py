@@ -55,7 +55,10 @@ class SpotEnv:
             + tuple(f"reward/{term}" for term in self.config.reward.shaping_weights)
             + command_metrics
         )
-        self._history_len = max(1, self.config.action_latency_max)
+        # Rows of the action history (newest first): the latency queue's, and the earlier
+        # actions' the observation shows.
+        shown = 1 + obs_lib.EARLIER_ACTIONS if "earlier_actions" in self.config.obs_extras else 1
+        self.history_len = max(shown, self.config.action_latency_max)
         mj_model = spot_model.load_model(model_path or spot_model.SCENE_XML)
         mj_model.opt.timestep = self.config.sim_dt
         self.mj_model = mj_model
@@ -108,14 +111,15 @@ class SpotEnv:
         return (height < self.config.min_base_height) | tilted
 
     def observe(
-        self, data: mjx.Data, key: jax.Array, last_action: jax.Array | None = None
+        self, data: mjx.Data, key: jax.Array, actions: jax.Array | None = None
     ) -> jax.Array:
-        """[obs_size] observation of forwarded ``data`` (``last_action`` [12], zeros if None), with
-        training noise if randomization is on."""
-        if last_action is None:
-            last_action = jnp.zeros((self.action_size,), jnp.float32)
+        """[obs_size] observation of forwarded ``data`` (``actions`` [history_len, 12]: the
+        policy's latest, newest first; zeros if None), with training noise if randomization is
+        on."""
+        if actions is None:
+            actions = jnp.zeros((self.history_len, self.action_size), jnp.float32)
         base = obs_lib.observation_from_data(data, self.index)
-        return self._noisy(self._with_extras(base, data.sensordata, last_action), key)
+        return self._noisy(self._with_extras(base, data.sensordata, actions), key)
 
     def with_command(self, obs: jax.Array, command: jax.Array | None) -> jax.Array:
         """``obs`` with the [3] command appended when commands are on (unchanged otherwise)."""
@@ -157,13 +161,12 @@ class SpotEnv:
         )  # fmt: skip
         return tracking, metrics, velocity_xy, yaw_rate
 
-    def _with_extras(
-        self, base: jax.Array, sensordata: jax.Array, last_action: jax.Array
-    ) -> jax.Array:
+    def _with_extras(self, base: jax.Array, sensordata: jax.Array, actions: jax.Array) -> jax.Array:
+        """``base`` and the config's extras; ``actions`` [history_len, 12], newest first."""
         extras = self.config.ordered_obs_extras
         if not extras:
             return base
-        more = obs_lib.observation_extras(sensordata, last_action, self.index, extras)
+        more = obs_lib.observation_extras(sensordata, actions, self.index, extras)
         return jnp.concatenate([base, more])
 
     def _draw_latency(self, key: jax.Array) -> jax.Array:
@@ -224,7 +227,7 @@ class SpotEnv:
             step=jnp.zeros((), jnp.int32),
             params=params,
             key=key_next,
-            action_history=jnp.zeros((self._history_len, self.action_size), jnp.float32),
+            action_history=jnp.zeros((self.history_len, self.action_size), jnp.float32),
             latency=latency,
             command=command,
         )
@@ -289,7 +292,7 @@ class SpotEnv:
         next_obs = obs_lib.observation_from_arrays(
             snap.qpos, snap.qvel, snap.actuator_force, snap.sensordata, idx
         )
-        next_obs = self.with_command(self._with_extras(next_obs, snap.sensordata, action), command)
+        next_obs = self.with_command(self._with_extras(next_obs, snap.sensordata, history), command)
         # A diverged simulation ends the episode like a fall, without poisoning the batch.
         rew = jnp.where(snap.finite, rew, 0.0)
         metrics = {name: jnp.where(snap.finite, value, 0.0) for name, value in metrics.items()}

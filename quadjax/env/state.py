@@ -38,8 +38,9 @@ class EnvState:
     key: jax.Array
     """PRNG key for this environment's future draws."""
     action_history: jax.Array
-    """[H, 12] the policy's last H actions, newest first (H = max(1, action_latency_max); zeros
-    after a reset): row 0 is the previous action."""
+    """[H, 12] the policy's last H actions, newest first (H = ``SpotEnv.history_len``: at least
+    1, ``action_latency_max`` and 3 with the ``earlier_actions`` extra; zeros after a reset): row 0
+    is the previous action."""
     latency: jax.Array
     """[] int32 this episode's action latency, control steps."""
     start: Start | None = None
