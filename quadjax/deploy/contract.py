@@ -162,10 +162,12 @@ def describe(c: dict[str, Any]) -> str:
         extras = ", ".join(obs.get("extras") or []) or "none"
         lines.append(f"observation: float32 [{obs['size']}], raw (the policy normalizes); "
                      f"extras: {extras}")  # fmt: skip
-        lines.append(f"  {'slice':>7}  {'field':<14} {'units':<6} source")
-        for f in obs.get("fields", []):
-            span = f"{f['slice'][0]}:{f['slice'][1]}"
-            lines.append(f"  {span:>7}  {f['name']:<14} {f['units'] or '?':<6} {f['source'] or ''}")
+        fields = obs.get("fields", [])
+        w = max([14, *(len(f["name"]) for f in fields)])
+        lines.append(f"  {'slice':>7}  {'field':<{w}} {'units':<6} source")
+        for f in fields:
+            span, units = f"{f['slice'][0]}:{f['slice'][1]}", f["units"] or "?"
+            lines.append(f"  {span:>7}  {f['name']:<{w}} {units:<6} {f['source'] or ''}")
         lines.append(f"  joint order: {', '.join(obs.get('joint_order', []))}")
     if act:
         lines.append(f"action: float32 [{act['size']}] in [-1, 1], mode {act['mode']}: "
