@@ -99,6 +99,21 @@ def test_the_committed_aim_results_meet_the_bounds_on_three_seeds_and_not_on_six
     assert "| seed1/2 | 0 / 2 | 0.042 | 0.031 | 0.262 |" in table
 
 
+def test_the_committed_earlier_actions_results_turn_but_do_not_stand_still():
+    """docs/joystick.md "Observing the actions in flight": with the aim and the actions in
+    flight observed, seven seeds keep the nominal ω_z well inside its bound, not the 40 ms one
+    (0.116 over 20 courses), and four of them drift past the bound while told to stand."""
+    earlier = ROOT / "docs/results/joystick_gpu_earlier"
+    table, ok = jt.report([earlier, earlier / "seed1", earlier / "seed2"], "gpu", margin=0.1)
+    rows = [line.split(" | ") for line in table.splitlines() if line.startswith("| nominal |")]
+    drift = {row[1]: float(row[6]) for row in rows if "worst" not in row[1]}
+    assert len(drift) == 7 and sum(d > 0.05 for d in drift.values()) == 4
+    assert drift["joystick_gpu_earlier/2"] == 0.268 and drift["seed1/1"] == 0.004
+    worst = {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
+    assert not ok and "| 0.070 | 0.268 |" in worst["nominal"]  # ω_z met, the drift not
+    assert "rms_wz 0.1163: 7% spare" in worst["latency 40 ms, 20 courses"]
+
+
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
 # a result file with one summary, as the real evaluation does.
 FAKE_EVAL = """import json, sys
