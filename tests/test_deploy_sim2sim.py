@@ -92,8 +92,8 @@ def test_mujoco_follows_mjx_for_one_second(mjx_run):
     acts = actions(CONFIG)
     np.testing.assert_allclose(obs[:, 51:63], acts, atol=1e-6)  # the last action
     # The two before it, newer first, zeros before the first steps: the same in both simulators.
-    earlier = np.concatenate([np.zeros((1, 12)), acts[:-1]])
-    earlier = np.concatenate([earlier, np.concatenate([np.zeros((1, 12)), earlier[:-1]])], axis=1)
+    padded = np.concatenate([np.zeros((2, 12)), acts])  # row k + 2: the action of step k
+    earlier = np.concatenate([padded[1:-1], padded[:-2]], axis=1)
     np.testing.assert_allclose(obs[:, CONTACTS.stop :], earlier, atol=1e-6)
     np.testing.assert_array_equal(obs[:, CONTACTS.stop :], mjx_obs[:, CONTACTS.stop :])
     assert 0 < mjx_obs[:, CONTACTS].mean() < 1  # feet lift and land

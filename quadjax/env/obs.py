@@ -99,13 +99,17 @@ def observation_from_data(data, index: SpotIndex) -> jax.Array:
     )
 
 
+EARLIER_ACTIONS = 2
+"""Actions before the last one that the ``earlier_actions`` extra shows."""
+
+
 EXTRA_LAYOUT: tuple[ObsField, ...] = (
     ObsField("projected_gravity", 3, "1", "gravity direction, base frame, from `orientation`"),
     ObsField("last_action", 12, "1", "the policy's previous action in [−1, 1] (0 after reset)"),
     ObsField("foot_contacts", 4, "1", "1 where a foot's touch sensor reads > 0 (fl, fr, hl, hr)"),
     ObsField(
         "earlier_actions",
-        24,
+        12 * EARLIER_ACTIONS,
         "1",
         "the policy's two actions before `last_action`, newer "
         "first (0 after reset): with it, every action a latency of ≤ 3 steps holds back",
@@ -125,10 +129,6 @@ COMMAND_FIELD = ObsField(
 def observation_size(extras: tuple[str, ...] = ()) -> int:
     """Observation length with the given extras: 48 + their sizes."""
     return OBS_SIZE + sum(_EXTRA_SIZES[name] for name in extras)
-
-
-EARLIER_ACTIONS = 2
-"""Actions before the last one that the ``earlier_actions`` extra shows."""
 
 
 def observation_extras(
