@@ -114,6 +114,24 @@ def test_the_committed_earlier_actions_results_turn_but_do_not_stand_still():
     assert "rms_wz 0.1163: 7% spare" in worst["latency 40 ms, 20 courses"]
 
 
+def test_the_committed_yaw_weight_results_miss_only_the_drift():
+    """docs/joystick.md "Three more levers with the aim": the aim with the yaw weight doubled
+    and 50.3 M steps meets ω_z at 40 ms with room (0.086 over 20 courses) and every bound but
+    the drift, which seed 2 misses on the weak and the loaded robot."""
+    table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim51w"], "gpu", margin=0.1)
+    worst = {line.split(" | ")[0][2:]: line.split(" | ") for line in table.splitlines()
+             if "**worst**" in line}  # fmt: skip
+    missed = {name: row[-1] for name, row in worst.items() if "met (" not in row[-1]}
+    assert not ok and all(v.count("**") == 2 and "stand_drift_m" in v for v in missed.values())
+    assert "stand_drift_m 0.0652 > 0.05" in missed["14 kg payload, 20 courses"]
+    assert "stand_drift_m 0.0535 > 0.05" in missed["motor strength 0.75"]
+    assert float(worst["latency 40 ms, 20 courses"][5]) == 0.086  # ω_z, 31 % inside 0.125
+    assert "met (34% spare)" in worst["ground friction 0.35, 20 courses"][-1]  # ΔCoG 0.0996
+    drift_of_seed = {row.split(" | ")[1]: float(row.split(" | ")[6])
+                     for row in table.splitlines() if row.startswith("| nominal |")}  # fmt: skip
+    assert drift_of_seed["2"] == 0.047 and drift_of_seed["0"] == 0.014
+
+
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
 # a result file with one summary, as the real evaluation does.
 FAKE_EVAL = """import json, sys
