@@ -93,6 +93,7 @@ def _two_processes(directory) -> dict:
 
 # Run while the rest of the suite does (tests/conftest.py), in this order.
 BACKGROUND = {"distributed": _runs, "two_processes": _two_processes}
+BACKGROUND_READERS = {"runs": "distributed", "two": "two_processes"}  # fixture: run
 
 
 @pytest.fixture(scope="module")

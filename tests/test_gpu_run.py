@@ -42,13 +42,24 @@ def _tiny_gpu_paper(directory):
 
 # Both run while the rest of the suite does (conftest.py), last: their readers only check files.
 BACKGROUND = {"tiny_gpu_paper": _tiny_gpu_paper, "tiny_gpu_run": _tiny_gpu_run}
+BACKGROUND_READERS = {"paper_run": "tiny_gpu_paper", "gpu_run": "tiny_gpu_run"}  # fixture: run
 BACKGROUND_LAST = True
 
 
-def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(background):
+@pytest.fixture(scope="module")
+def paper_run(background):
+    return background.result("tiny_gpu_paper")
+
+
+@pytest.fixture(scope="module")
+def gpu_run(background):
+    return background.result("tiny_gpu_run")
+
+
+def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(paper_run):
     """The plumbing of tools/gpu_paper.sh (setup, deadline, one pack per run, summary), not the
     training (tests/test_notebooks.py)."""
-    proc, directory = background.result("tiny_gpu_paper")
+    proc, directory = paper_run
     out = directory / "out"
     files = sorted(p.name for p in out.iterdir())
     assert len(files) <= 8 and all((out / f).is_file() for f in files), files
@@ -66,8 +77,8 @@ def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(background)
     assert not any("/state" in n for n in names)
 
 
-def test_tiny_gpu_run_writes_at_most_eight_flat_files(background):
-    proc, directory = background.result("tiny_gpu_run")
+def test_tiny_gpu_run_writes_at_most_eight_flat_files(gpu_run):
+    proc, directory = gpu_run
     out = directory / "out"
     assert proc.returncode == 0, proc.stderr[-2000:]
     files = sorted(p.name for p in out.iterdir())
