@@ -318,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     if driving:
         tracking = joystick.summarize(runs)
         print(f"\ncommand tracking (RMS after a {joystick.SETTLE_S:g} s settle per change; "
-              "stand_drift_m: zero-command segments)")  # fmt: skip
+              "stand_drift_m, stand_feet_m: zero-command segments)")  # fmt: skip
         print("\n".join(joystick.table_lines(tracking)))
         settings["schedule"] = [[s.seconds, *s.command] for s in schedule]
 

@@ -334,6 +334,14 @@ def test_foot_contact_and_speed_info(env):
     assert np.all(info["foot_force_n"] > 40) and info["foot_force_n"].sum() == pytest.approx(
         env.model.body_subtreemass[env.index.base_body_id] * 9.81, rel=0.05)  # fmt: skip
     assert np.all(info["foot_speed_m_s"] < 0.01)
+    # The feet's world x, y in LEG_NAMES order (fl, fr, hl, hr): front ahead of the base, left
+    # to its left, where the sphere centres are.
+    rel = info["foot_xy_m"] - info["base_pos_m"][:2]
+    assert rel.shape == (4, 2) and np.all(rel[:2, 0] > 0.2) and np.all(rel[2:, 0] < -0.2)
+    assert np.all(rel[[0, 2], 1] > 0.05) and np.all(rel[[1, 3], 1] < -0.05)
+    np.testing.assert_array_equal(
+        info["foot_xy_m"], env.data.geom_xpos[env.index.foot_geom_ids, :2]
+    )
     # In the air, the base moving at 1 m/s along x and spinning at ω (body frame = world frame at
     # the home orientation): each foot's lowest point moves at v + ω × (p − base), horizontally.
     qpos = env.index.home_qpos.copy()

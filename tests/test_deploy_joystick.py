@@ -112,10 +112,14 @@ def test_tracking_figures_of_a_hand_made_series():
     error[4] = [5.0, 5.0, 5.0]  # segment 1 at 1.25 s: inside the settle, left out
     error[6], error[7] = [0.2, -0.1, 0.3], [0.2, 0.1, -0.3]
     offset = np.array([0.1, 0.3, 0.2, 0.2, -0.4, 0.0, 0.2, -0.2])  # every sample counts
+    feet = np.zeros((8, 4, 2))
+    feet[3, 2] = [0.03, 0.04]  # one foot of four slides 5 cm by the last settled sample
     series = {"time_s": t, "segment": segment, "command": command, "velocity": command - error,
-              "base_xy": np.stack([0.1 * t, 0.0 * t], axis=1), "cog_offset_in": offset,
-              "cog_dev_in": np.abs(offset)}  # fmt: skip
+              "base_xy": np.stack([0.1 * t, 0.0 * t], axis=1), "feet_xy": feet,
+              "cog_offset_in": offset, "cog_dev_in": np.abs(offset)}  # fmt: skip
     out = joystick.tracking_figures(series, schedule, fell=True, ctrl_dt=dt)
+    assert out["segments"][0]["stand_feet_m"] == pytest.approx(0.05)
+    assert out["segments"][1]["stand_feet_m"] is None and out["overall"]["stand_feet_m"] == 0.05
     seg0, seg1, seg2 = out["segments"]
     assert seg0["cog_dev_in"] == pytest.approx(0.2) and seg0["cog_offset_in"] == pytest.approx(0.2)
     assert seg1["cog_dev_in"] == pytest.approx(0.2) and seg1["cog_offset_in"] == pytest.approx(-0.1)
@@ -201,4 +205,5 @@ def test_eval_command_and_schedule_write_tracking_json_and_plot(tiny_policy, tmp
     result = json.loads((tmp_path / "s.json").read_text())
     segments = result["tracking"]["episodes"][0]["segments"]
     assert [s["command"] for s in segments] == [[0, 0, 0], [0.3, 0, 0]]
+    assert 0 <= segments[0]["stand_feet_m"] < 1 and segments[1]["stand_feet_m"] is None
     assert result["episodes"][0]["steps"] == 50 and "cog_dev_in" in result["summary"]

@@ -87,7 +87,8 @@ class SpotGymEnv(gymnasium.Env):
     ``base_vel_m_s`` ([3] base origin velocity, world), ``abs_torque_nm`` ([12] |actuator force|),
     ``torque_limit_nm`` ([12] the actuators' force limits, motor strength included),
     ``foot_force_n`` ([4] foot touch sensors, N), ``foot_speed_m_s`` ([4] horizontal speed of each
-    foot sphere's lowest point, world), ``push_n`` (world-y force on the base during the step's last
+    foot sphere's lowest point, world), ``foot_xy_m`` ([4, 2] each foot sphere's centre, world x,
+    y), ``push_n`` (world-y force on the base during the step's last
     substep, N), ``push_xy_n`` ([2] world x, y force), ``action_applied`` ([12] the action that
     drove this step, after the latency queue) and ``time_s``. Feet are in
     ``LEG_NAMES`` order. With commands on, also ``command`` ([3] the command this step answered),
@@ -266,6 +267,7 @@ class SpotGymEnv(gymnasium.Env):
             "foot_force_n": np.array([d.sensordata[sensor[f"{leg}_contact"]][0]
                                       for leg in spot_model.LEG_NAMES]),
             "foot_speed_m_s": self._foot_speeds(),
+            "foot_xy_m": d.geom_xpos[idx.foot_geom_ids, :2].copy(),
             "push_n": float(d.xfrc_applied[idx.base_body_id, 1]),
             "push_xy_n": d.xfrc_applied[idx.base_body_id, :2].copy(),
             "time_s": float(d.time),

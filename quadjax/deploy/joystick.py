@@ -19,13 +19,16 @@ bias_wz            signed (+ = below the command on that axis), so that
 fell               the episode fell during the segment (later segments: ``reached`` false)
 stand_drift_m      zero-command segments: horizontal distance the base moved from the first
                    settled sample to the segment's end, m (None for moving segments)
+stand_feet_m       zero-command segments: the farthest any foot moved horizontally over the
+                   same samples, m: near 0 when the base drifts over planted feet (a sway or a
+                   settle into another stance), near the drift when the robot steps or slides
 cog_dev_in         per segment: mean |COM height − standing COM height| over all of the
                    segment's samples, in (the episode's ``cog_dev_in``, split by segment)
 cog_offset_in      per segment: the same, signed (+ = taller than the reference), in
 =================  ========================================================================
 
-"overall" pools the settled samples of every segment reached; its ``stand_drift_m`` is the
-largest of the segments'.
+"overall" pools the settled samples of every segment reached; its ``stand_drift_m`` and
+``stand_feet_m`` are the largest of the segments'.
 """
 
 from __future__ import annotations
@@ -148,14 +151,15 @@ def drive(
     """One deterministic episode of at most ``seconds``, the command from ``source(t)`` before
     every step (``env.set_command``). Returns ``({"seed", **episode_metrics}, series)``: series
     are per step ``time_s``, ``segment``, ``command`` [n, 3], ``velocity`` [n, 3] (v_x, v_y
-    heading frame, ω_z), ``base_xy`` [n, 2], ``cog_dev_in`` and ``cog_offset_in``."""
+    heading frame, ω_z), ``base_xy`` [n, 2], ``feet_xy`` [n, 4, 2], ``cog_dev_in`` and
+    ``cog_offset_in``."""
     env.episode_steps = max(1, round(seconds / env.config.ctrl_dt))
     obs, info = env.reset(seed=seed, options=options)
     start = {"start_x_m": float(info["base_pos_m"][0]), "start_y_m": float(info["base_pos_m"][1]),
              "start_yaw_rad": float(gait.yaw(info["base_quat"]))}  # fmt: skip
     trace, fell, k, dt = ev.Trace(), False, 0, env.config.ctrl_dt
     rows: dict[str, list] = {"time_s": [], "segment": [], "command": [], "velocity": [],
-                             "base_xy": []}  # fmt: skip
+                             "base_xy": [], "feet_xy": []}  # fmt: skip
     current = None
     if on_step:
         on_step(0)
@@ -171,6 +175,7 @@ def drive(
         rows["command"].append(info["command"])
         rows["velocity"].append([*info["velocity_heading"], info["yaw_rate"]])
         rows["base_xy"].append(info["base_pos_m"][:2])
+        rows["feet_xy"].append(info["foot_xy_m"])
         if on_step:
             on_step(k)
         if terminated or truncated:
@@ -225,14 +230,19 @@ def tracking_figures(
         row.update(_bias(err[settled]))
         for key in HEIGHT_KEYS:
             row[key] = float(np.mean(series[key][mine])) if mine.any() else None
-        row["stand_drift_m"] = None
+        row["stand_drift_m"] = row["stand_feet_m"] = None
         if not any(seg.command) and settled.any():
             xy = series["base_xy"][settled]
             row["stand_drift_m"] = float(np.hypot(*(xy[-1] - xy[0])))
+            if "feet_xy" in series:  # [n, 4, 2]
+                feet = series["feet_xy"][settled]
+                row["stand_feet_m"] = float(np.max(np.linalg.norm(feet[-1] - feet[0], axis=-1)))
         segments.append(row)
     drifts = [s["stand_drift_m"] for s in segments if s["stand_drift_m"] is not None]
+    feet = [s["stand_feet_m"] for s in segments if s["stand_feet_m"] is not None]
     overall = {**_rms(err[settled_all]), "fell": bool(fell),
                "stand_drift_m": max(drifts) if drifts else None,
+               "stand_feet_m": max(feet) if feet else None,
                "seconds": float(len(series["time_s"]) * ctrl_dt)}  # fmt: skip
     return {"segments": segments, "overall": overall}
 
@@ -255,9 +265,9 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Over episodes: the ``evaluate.summarize`` keys, the mean and worst ``overall`` tracking
     figures, and per segment the mean of each figure over the episodes that reached it."""
     out = ev.summarize([r["episode"] for r in results])
-    keys = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m")
+    keys = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m", "stand_feet_m")
     for key in keys:
-        values = [r["overall"][key] for r in results if r["overall"][key] is not None]
+        values = [r["overall"].get(key) for r in results if r["overall"].get(key) is not None]
         out[key] = float(np.mean(values)) if values else None
         out[f"{key}_worst"] = float(np.max(values)) if values else None
     segments = []
@@ -266,7 +276,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         row = {"segment": i, "seconds": seg["seconds"], "command": seg["command"],
                "episodes": len(reached), "falls": sum(s["fell"] for s in reached)}  # fmt: skip
         for key in (*keys, *BIAS_KEYS, *HEIGHT_KEYS):
-            values = [s[key] for s in reached if s[key] is not None]
+            values = [s.get(key) for s in reached if s.get(key) is not None]
             row[key] = float(np.mean(values)) if values else None
         segments.append(row)
     out["segments"] = segments
@@ -304,7 +314,8 @@ _TABLE = (
     ("command", "command (vx vy wz)", ""), ("episodes", "episodes", "d"),
     ("falls", "falls", "d"), ("rms_vx", "rms_vx m/s", ".3f"), ("rms_vy", "rms_vy m/s", ".3f"),
     ("rms_wz", "rms_wz rad/s", ".3f"), ("stand_drift_m", "stand_drift_m", ".3f"),
-    ("cog_dev_in", "cog_dev_in", ".3f"), ("cog_offset_in", "cog_offset_in", "+.3f"),
+    ("stand_feet_m", "stand_feet_m", ".3f"), ("cog_dev_in", "cog_dev_in", ".3f"),
+    ("cog_offset_in", "cog_offset_in", "+.3f"),
 )  # fmt: skip
 
 
