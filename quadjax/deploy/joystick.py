@@ -20,8 +20,8 @@ fell               the episode fell during the segment (later segments: ``reache
 stand_drift_m      zero-command segments: horizontal distance the base moved from the first
                    settled sample to the segment's end, m (None for moving segments)
 stand_feet_m       zero-command segments: the farthest any foot moved horizontally over the
-                   same samples, m: near 0 when the base drifts over planted feet (a sway or a
-                   settle into another stance), near the drift when the robot steps or slides
+                   same samples, m: near 0 when the base moves over planted feet (a lean or a
+                   sway), near the drift or beyond when the robot steps or its feet slide
 cog_dev_in         per segment: mean |COM height − standing COM height| over all of the
                    segment's samples, in (the episode's ``cog_dev_in``, split by segment)
 cog_offset_in      per segment: the same, signed (+ = taller than the reference), in
