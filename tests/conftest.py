@@ -84,12 +84,13 @@ class Background:
     A test module declares its runs in ``BACKGROUND = {name: make_run}``; ``make_run(directory)``
     returns the keyword arguments of ``subprocess.run`` (``args`` and ``timeout`` required) for a
     fresh directory. Tests read a run through a fixture that calls ``background.result(name)``,
-    which waits for it and gives ``(CompletedProcess, directory)``; a module with several runs
-    names each run's fixture in ``BACKGROUND_READERS = {fixture: name}``, so that a selection of
-    its tests starts only the runs they read (``_background_runs``). The tests that read a run
-    (and those that use ``spot_smoke_run``) run after all the others (by then, their runs have
-    had the most time), and the runs start in the order those tests come (a module may set
-    ``BACKGROUND_LAST = True`` to come after the others).
+    which waits for it and gives ``(CompletedProcess, directory)``. Every test of such a module
+    counts as a reader of all its runs, unless the module names each run's fixture in
+    ``BACKGROUND_READERS = {fixture: name}``: then a test reads the runs of the fixtures it uses,
+    and a selection of its tests starts only those (``_background_runs``). Readers (and the tests
+    that use ``spot_smoke_run``) run after all the others (by then, their runs have had the most
+    time), and the runs start in the order those tests come (a module may set ``BACKGROUND_LAST
+    = True`` to come after the others).
     """
 
     def __init__(self) -> None:
@@ -162,17 +163,18 @@ def _spot_smoke(directory: Path) -> dict:
 
 
 def _background_runs(item) -> dict:
-    """The background runs ``item`` reads, by the fixtures it uses: the smoke training through
-    ``spot_smoke_run``; of its module's ``BACKGROUND``, those its ``BACKGROUND_READERS``
-    ({fixture: run name}) name for the item's fixtures, or, in a module without it, all of them
-    for an item that uses ``background``. So a test that reads no run starts none."""
-    names = set(item.fixturenames)
-    runs = {"spot_smoke": _spot_smoke} if "spot_smoke_run" in names else {}
+    """The background runs ``item`` reads: the smoke training if it uses ``spot_smoke_run``;
+    of its module's ``BACKGROUND``, those that the module's ``BACKGROUND_READERS`` ({fixture:
+    run name}) name for the fixtures the item uses, or, in a module without it, all of them (a
+    test may ask for a reader fixture while it runs, ``request.getfixturevalue``, as
+    tests/test_notebooks.py does, so only a module that names its readers is split by them)."""
+    runs = {"spot_smoke": _spot_smoke} if "spot_smoke_run" in item.fixturenames else {}
     module = getattr(item.module, "BACKGROUND", {})
     readers = getattr(item.module, "BACKGROUND_READERS", None)
     if readers is None:
-        return {**runs, **(module if "background" in names else {})}
-    return {**runs, **{run: module[run] for fixture, run in readers.items() if fixture in names}}
+        return {**runs, **module}
+    chosen = {run: module[run] for fixture, run in readers.items() if fixture in item.fixturenames}
+    return {**runs, **chosen}
 
 
 def pytest_collection_modifyitems(items):

@@ -17,8 +17,10 @@ def _item(fixtures, **module):
 def test_a_test_starts_only_the_runs_its_fixtures_read():
     runs = {"a": "make_a", "b": "make_b"}
     readers = {"read_a": "a", "read_b": "b"}
-    assert _background_runs(_item(["tmp_path"], BACKGROUND=runs)) == {}
-    assert _background_runs(_item(["background"], BACKGROUND=runs)) == runs  # no readers named
+    # Without BACKGROUND_READERS every test of the module reads every run: a test may ask for
+    # a reader fixture only while it runs (request.getfixturevalue, tests/test_notebooks.py).
+    assert _background_runs(_item(["tmp_path"], BACKGROUND=runs)) == runs
+    assert _background_runs(_item(["tmp_path"], BACKGROUND=runs, BACKGROUND_READERS=readers)) == {}
     both = _item(["read_b", "background", "read_a"], BACKGROUND=runs, BACKGROUND_READERS=readers)
     assert list(_background_runs(both)) == ["a", "b"]  # in the module's order of readers
     one = _item(["read_b", "background"], BACKGROUND=runs, BACKGROUND_READERS=readers)
@@ -46,14 +48,21 @@ def _module_names(path: Path) -> tuple[dict, dict, set]:
     return found.get("BACKGROUND", {}), found.get("BACKGROUND_READERS"), fixtures
 
 
-def test_every_module_with_several_runs_names_a_fixture_for_each():
+def test_every_module_that_names_readers_reads_through_them_alone():
+    """A module with BACKGROUND_READERS names a fixture for each of its runs, and no test there
+    asks for a run or a fixture while it runs (the split would not see it: the test would sort
+    with those that read nothing and wait for the lane in the middle of the suite)."""
     seen = 0
     for path in sorted(TESTS.glob("test_*.py")):
         runs, readers, fixtures = _module_names(path)
-        if len(runs) < 2:
+        if readers is None:
             continue
         seen += 1
-        assert readers is not None, f"{path.name}: BACKGROUND_READERS missing"
         assert sorted(readers.values()) == sorted(runs), path.name
         assert set(readers) <= fixtures, f"{path.name}: {set(readers) - fixtures} not fixtures"
+        text = path.read_text()
+        assert "getfixturevalue" not in text, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
+                assert "background.result" not in ast.unparse(node), f"{path.name}: {node.name}"
     assert seen >= 2  # tests/test_distributed.py, tests/test_gpu_run.py
