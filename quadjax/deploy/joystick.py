@@ -234,9 +234,8 @@ def tracking_figures(
         if not any(seg.command) and settled.any():
             xy = series["base_xy"][settled]
             row["stand_drift_m"] = float(np.hypot(*(xy[-1] - xy[0])))
-            if "feet_xy" in series:  # [n, 4, 2]
-                feet = series["feet_xy"][settled]
-                row["stand_feet_m"] = float(np.max(np.linalg.norm(feet[-1] - feet[0], axis=-1)))
+            feet = series["feet_xy"][settled]  # [n, 4, 2]
+            row["stand_feet_m"] = float(np.max(np.linalg.norm(feet[-1] - feet[0], axis=-1)))
         segments.append(row)
     drifts = [s["stand_drift_m"] for s in segments if s["stand_drift_m"] is not None]
     feet = [s["stand_feet_m"] for s in segments if s["stand_feet_m"] is not None]
@@ -267,7 +266,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     out = ev.summarize([r["episode"] for r in results])
     keys = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m", "stand_feet_m")
     for key in keys:
-        values = [r["overall"].get(key) for r in results if r["overall"].get(key) is not None]
+        values = [r["overall"][key] for r in results if r["overall"][key] is not None]
         out[key] = float(np.mean(values)) if values else None
         out[f"{key}_worst"] = float(np.max(values)) if values else None
     segments = []
@@ -276,7 +275,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
         row = {"segment": i, "seconds": seg["seconds"], "command": seg["command"],
                "episodes": len(reached), "falls": sum(s["fell"] for s in reached)}  # fmt: skip
         for key in (*keys, *BIAS_KEYS, *HEIGHT_KEYS):
-            values = [s.get(key) for s in reached if s.get(key) is not None]
+            values = [s[key] for s in reached if s[key] is not None]
             row[key] = float(np.mean(values)) if values else None
         segments.append(row)
     out["segments"] = segments
