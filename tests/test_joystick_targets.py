@@ -27,6 +27,21 @@ def _write(folder: Path, name: str, **summary) -> None:
         path.write_text(text)
 
 
+def _worst(table: str) -> dict[str, str]:
+    """Each condition's worst-seed row of a ``joystick_targets`` table, by the condition."""
+    return {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
+
+
+def _verdict(row: str) -> str:
+    return row.split(" | ")[-1]
+
+
+def _drift_per_seed(table: str) -> dict[str, float]:
+    """The nominal course's drift while standing, by seed (the worst row left out)."""
+    rows = (line.split(" | ") for line in table.splitlines() if line.startswith("| nominal |"))
+    return {cells[1]: float(cells[6]) for cells in rows if "worst" not in cells[1]}
+
+
 def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     _write(tmp_path, "course_seed0.json")
     _write(tmp_path, "course_seed1.json", rms_wz=0.12)
@@ -35,7 +50,7 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     _write(tmp_path, "envelope20/friction035_seed0.json", episodes=20, cog_dev_in=0.16)
     _write(tmp_path, "envelope20/friction035_seed1.json.gz", episodes=20)
     table, ok = jt.report([tmp_path], "gpu")
-    rows = {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
+    rows = _worst(table)
     assert set(rows) == {"nominal", "Table 2", "ground friction 0.35, 20 courses"}
     assert "0.120" in rows["nominal"] and "met (4% spare)" in rows["nominal"]  # 0.12 of 0.125
     assert "1 / 40" in rows["Table 2"] and "met" in rows["Table 2"]
@@ -68,8 +83,9 @@ def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
     """docs/joystick.md "Where the presets stand": of the preset's worst seeds, only ω_z at 40 ms
     (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_stand"], "gpu")
-    missed = {line.split(" | ")[0][2:]: line.split(" | ")[-1] for line in table.splitlines()
-              if "**worst**" in line and "met" not in line.split(" | ")[-1]}  # fmt: skip
+    missed = {
+        name: _verdict(row) for name, row in _worst(table).items() if "met" not in _verdict(row)
+    }
     assert not ok and set(missed) == {
         "latency 40 ms",
         "latency 40 ms, 20 courses",
@@ -90,12 +106,11 @@ def test_the_committed_aim_results_meet_the_bounds_on_three_seeds_and_not_on_six
     table, ok = jt.report([aim], "gpu")
     assert ok and "**" not in table.replace("**worst**", "")
     table, ok = jt.report([aim], "gpu", margin=0.1)
-    missed = [line for line in table.splitlines() if "**worst**" in line and "met (" not in line]
+    missed = [row for row in _worst(table).values() if "met (" not in row]
     assert not ok and len(missed) == 1 and "rms_wz 0.1127: 10% spare" in missed[0]
     assert missed[0].startswith("| latency 40 ms, 20 courses |")
     table, ok = jt.report([aim, aim / "seed1"], "gpu")
-    nominal = [line for line in table.splitlines() if line.startswith("| nominal |")]
-    assert not ok and "rms_wz 0.2623 > 0.125" in nominal[-1]
+    assert not ok and "rms_wz 0.2623 > 0.125" in _worst(table)["nominal"]
     assert "| seed1/2 | 0 / 2 | 0.042 | 0.031 | 0.262 |" in table
 
 
@@ -105,11 +120,10 @@ def test_the_committed_earlier_actions_results_turn_but_do_not_stand_still():
     (0.116 over 20 courses), and four of them drift past the bound while told to stand."""
     earlier = ROOT / "docs/results/joystick_gpu_earlier"
     table, ok = jt.report([earlier, earlier / "seed1", earlier / "seed2"], "gpu", margin=0.1)
-    rows = [line.split(" | ") for line in table.splitlines() if line.startswith("| nominal |")]
-    drift = {row[1]: float(row[6]) for row in rows if "worst" not in row[1]}
+    drift = _drift_per_seed(table)
     assert len(drift) == 7 and sum(d > 0.05 for d in drift.values()) == 4
     assert drift["joystick_gpu_earlier/2"] == 0.268 and drift["seed1/1"] == 0.004
-    worst = {line.split(" | ")[0][2:]: line for line in table.splitlines() if "**worst**" in line}
+    worst = _worst(table)
     assert not ok and "| 0.070 | 0.268 |" in worst["nominal"]  # ω_z met, the drift not
     assert "rms_wz 0.1163: 7% spare" in worst["latency 40 ms, 20 courses"]
 
@@ -119,17 +133,15 @@ def test_the_committed_yaw_weight_results_miss_only_the_drift():
     and 50.3 M steps meets ω_z at 40 ms with room (0.086 over 20 courses) and every bound but
     the drift, which seed 2 misses on the weak and the loaded robot."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim51w"], "gpu", margin=0.1)
-    worst = {line.split(" | ")[0][2:]: line.split(" | ") for line in table.splitlines()
-             if "**worst**" in line}  # fmt: skip
-    missed = {name: row[-1] for name, row in worst.items() if "met (" not in row[-1]}
+    worst = _worst(table)
+    missed = {name: _verdict(row) for name, row in worst.items() if "met (" not in _verdict(row)}
     assert not ok and all(v.count("**") == 2 and "stand_drift_m" in v for v in missed.values())
     assert "stand_drift_m 0.0652 > 0.05" in missed["14 kg payload, 20 courses"]
     assert "stand_drift_m 0.0535 > 0.05" in missed["motor strength 0.75"]
-    assert float(worst["latency 40 ms, 20 courses"][5]) == 0.086  # ω_z, 31 % inside 0.125
-    assert "met (34% spare)" in worst["ground friction 0.35, 20 courses"][-1]  # ΔCoG 0.0996
-    drift_of_seed = {row.split(" | ")[1]: float(row.split(" | ")[6])
-                     for row in table.splitlines() if row.startswith("| nominal |")}  # fmt: skip
-    assert drift_of_seed["2"] == 0.047 and drift_of_seed["0"] == 0.014
+    assert float(worst["latency 40 ms, 20 courses"].split(" | ")[5]) == 0.086  # ω_z, 31 % inside
+    assert "met (34% spare)" in _verdict(worst["ground friction 0.35, 20 courses"])  # ΔCoG 0.0996
+    drift = _drift_per_seed(table)
+    assert drift["2"] == 0.047 and drift["0"] == 0.014
 
 
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
