@@ -29,9 +29,8 @@ def test_a_test_starts_only_the_runs_its_fixtures_read():
     assert _background_runs(smoke) == {"spot_smoke": _spot_smoke}
 
 
-def _module_names(path: Path) -> tuple[dict, dict, set]:
+def _module_names(tree: ast.Module) -> tuple[dict, dict, set]:
     """BACKGROUND's keys, BACKGROUND_READERS and the fixtures a test module defines."""
-    tree = ast.parse(path.read_text())
     found, fixtures = {}, set()
     for node in tree.body:
         if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name):
@@ -54,15 +53,16 @@ def test_every_module_that_names_readers_reads_through_them_alone():
     with those that read nothing and wait for the lane in the middle of the suite)."""
     seen = 0
     for path in sorted(TESTS.glob("test_*.py")):
-        runs, readers, fixtures = _module_names(path)
+        text = path.read_text()
+        tree = ast.parse(text)
+        runs, readers, fixtures = _module_names(tree)
         if readers is None:
             continue
         seen += 1
         assert sorted(readers.values()) == sorted(runs), path.name
         assert set(readers) <= fixtures, f"{path.name}: {set(readers) - fixtures} not fixtures"
-        text = path.read_text()
         assert "getfixturevalue" not in text, path.name
-        for node in ast.walk(ast.parse(text)):
+        for node in ast.walk(tree):
             if isinstance(node, ast.FunctionDef) and node.name.startswith("test_"):
                 assert "background.result" not in ast.unparse(node), f"{path.name}: {node.name}"
     assert seen >= 2  # tests/test_distributed.py, tests/test_gpu_run.py
