@@ -15,12 +15,14 @@ import joystick_targets as jt  # noqa: E402
 
 GOOD = {"episodes": 2, "falls": 0, "rms_vx": 0.05, "rms_vy": 0.04, "rms_wz": 0.07,
         "stand_drift_m": 0.02, "cog_dev_in": 0.10}  # fmt: skip
+TORQUE = {"torque_p99_max": 0.6, "torque_sat_max": 0.001}  # the eval's gait summary
 
 
-def _write(folder: Path, name: str, **summary) -> None:
+def _write(folder: Path, name: str, torque: dict | None = None, **summary) -> None:
     path = folder / name
     path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps({"tracking": {"summary": {**GOOD, **summary}}})
+    text = json.dumps({"tracking": {"summary": {**GOOD, **summary}},
+                       "summary": {**TORQUE, **(torque or {})}})  # fmt: skip
     if name.endswith(".gz"):  # as docs/results keeps its 20-course files
         path.write_bytes(gzip.compress(text.encode()))
     else:
@@ -77,6 +79,28 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     _write(tmp_path, "course_seed1.json", stand_drift_m=None)  # a schedule without a stand
     capsys.readouterr()
     assert jt.main([str(tmp_path)]) == 2 and "no stand_drift_m" in capsys.readouterr().err
+    _write(tmp_path, "course_seed1.json", torque={"torque_p99_max": None})
+    capsys.readouterr()
+    assert jt.main([str(tmp_path)]) == 2 and "no torque_p99_max" in capsys.readouterr().err
+
+
+def test_the_torque_headroom_is_shown_everywhere_and_held_at_nominal(tmp_path):
+    """The worst joint's p99 |τ| and time at the limit, per seed and worst; nominal holds the
+    walker's target (at the limit on ≤ 1 % of the steps), the other conditions only show it."""
+    _write(tmp_path, "course_seed0.json", torque={"torque_p99_max": 0.712})
+    _write(tmp_path, "course_seed1.json", torque={"torque_sat_max": 0.0084})
+    _write(tmp_path, "envelope/strength075_seed0.json", torque={"torque_sat_max": 0.05})
+    _write(tmp_path, "envelope/strength075_seed1.json", torque={"torque_p99_max": 0.97})
+    table, ok = jt.report([tmp_path], "gpu")
+    rows = _worst(table)
+    assert ok and "| 0.71 | 0.8% | met (" in rows["nominal"]  # 0.84 %
+    assert "| 0.97 | 5.0% | met (" in rows["motor strength 0.75"]  # shown, not judged
+    assert "| nominal | 0 | 0 / 2 | 0.050 | 0.040 | 0.070 | 0.020 | 0.100 | 0.71 | 0.1% |" in table
+    table, ok = jt.report([tmp_path], "gpu", margin=0.2)  # 0.84 % of 1 %: 16 % spare
+    assert not ok and "**at the torque limit 0.8% of steps: 16% spare**" in _worst(table)["nominal"]
+    _write(tmp_path, "course_seed1.json", torque={"torque_sat_max": 0.012})
+    table, ok = jt.report([tmp_path], "gpu")
+    assert not ok and "**at the torque limit 1.2% of steps > 1%**" in _worst(table)["nominal"]
 
 
 def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
@@ -139,6 +163,8 @@ def test_the_committed_yaw_weight_results_miss_only_the_drift():
     assert "stand_drift_m 0.0652 > 0.05" in missed["14 kg payload, 20 courses"]
     assert "stand_drift_m 0.0535 > 0.05" in missed["motor strength 0.75"]
     assert float(worst["latency 40 ms, 20 courses"].split(" | ")[5]) == 0.086  # ω_z, 31 % inside
+    # The weak robot's worst joint: p99 |τ| 0.91 of its limit, at the limit on 0.6 % of steps.
+    assert "| 0.130 | 0.91 | 0.6% |" in worst["motor strength 0.75"]
     assert "met (34% spare)" in _verdict(worst["ground friction 0.35, 20 courses"])  # ΔCoG 0.0996
     drift = _drift_per_seed(table)
     assert drift["2"] == 0.047 and drift["0"] == 0.014
@@ -153,7 +179,8 @@ with open(sys.argv[0] + ".calls", "a") as f:
 out = args[args.index("--json") + 1]
 summary = {"episodes": int(args[args.index("--episodes") + 1]), "falls": 0, "rms_vx": 0.05,
            "rms_vy": 0.04, "rms_wz": 0.07, "stand_drift_m": 0.02, "cog_dev_in": 0.1}
-json.dump({"tracking": {"summary": summary}}, open(out, "w"))
+gait = {"torque_p99_max": 0.6, "torque_sat_max": 0.001}
+json.dump({"tracking": {"summary": summary}, "summary": gait}, open(out, "w"))
 """
 
 

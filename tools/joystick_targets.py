@@ -16,7 +16,10 @@ bound.
 Bounds (docs/joystick.md "Where the presets stand"): ``cpu`` RMS v_x 0.20 m/s, v_y 0.15 m/s,
 ω_z 0.25 rad/s, drift while standing 0.10 m, mean ΔCoG 0.3″, 0 falls; ``gpu`` halves the errors
 (0.10, 0.075, 0.125, 0.05 m, 0.15″). Every condition needs 0 falls but Table 2, which needs ≥ 95 %
-survival on each seed.
+survival on each seed. The torque headroom is printed beside them (the eval's gait figures): the
+worst joint's p99 |τ| as a share of its limit, and the share of steps its worst joint spends at
+the limit, which the nominal course holds to the walker's target (≤ 1 % on every joint,
+docs/gait.md); the other conditions show it without a bound.
 
 Exit code 0 when every worst seed meets every bound with at least ``--margin`` to spare (default
 0: met), 1 when one does not, 2 with one line for a folder without result files.
@@ -52,6 +55,8 @@ CONDITIONS = (
     ("ground friction 0.35, 20 courses", "envelope20/friction035_seed*.json"),
 )
 TABLE2_SURVIVAL = 0.95
+TORQUE = ("torque_p99_max", "torque_sat_max")  # the eval's gait summary, shares of the limit
+SATURATION = 0.01  # at most this share of steps at the limit on every joint, nominal
 _SEED = re.compile(r"_seed(\d+)\.json(\.gz)?$")
 
 
@@ -71,8 +76,11 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
             raise TargetsError(f"one seed in two files: {', '.join(twice)}")
         for seed, path in seeds:
             text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
-            summary = json.loads(text)["tracking"]["summary"]
-            if gaps := [key for key in (*ERRORS, "falls", "episodes") if summary.get(key) is None]:
+            result = json.loads(text)
+            summary = {**result["tracking"]["summary"],
+                       **{key: result.get("summary", {}).get(key) for key in TORQUE}}  # fmt: skip
+            keys = (*ERRORS, "falls", "episodes", *TORQUE)
+            if gaps := [key for key in keys if summary.get(key) is None]:
                 raise TargetsError(f"{path}: no {', '.join(gaps)} (not a built-in course result?)")
             out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
     return out
@@ -83,7 +91,7 @@ def judge(
 ) -> tuple[dict, list[str]]:
     """The worst seed's figures and what they miss: ``"KEY V > B"`` past a bound, ``"KEY V: x %
     spare"`` within ``margin`` of it, ``"falls N"`` / ``"survival S"``; empty when all is met."""
-    worst = {key: max(s[key] for _, s in rows) for key in ERRORS}
+    worst = {key: max(s[key] for _, s in rows) for key in (*ERRORS, *TORQUE)}
     worst["falls"] = sum(s["falls"] for _, s in rows)
     worst["episodes"] = sum(s["episodes"] for _, s in rows)
     worst["survival"] = min(1 - s["falls"] / s["episodes"] for _, s in rows)
@@ -99,12 +107,18 @@ def judge(
             missed.append(f"survival {worst['survival']:.0%}")
     elif worst["falls"]:
         missed.append(f"falls {worst['falls']}")
+    if condition == "nominal" and worst["torque_sat_max"] > SATURATION * (1 - margin):
+        share = worst["torque_sat_max"]
+        missed.append(f"at the torque limit {share:.1%} of steps" + (
+            f" > {SATURATION:.0%}" if share > SATURATION else
+            f": {(SATURATION - share) / SATURATION:.0%} spare"))  # fmt: skip
     return worst, missed
 
 
 def _cells(summary: dict) -> str:
     errors = " | ".join(f"{summary[key]:.3f}" for key in ERRORS)
-    return f"{summary['falls']} / {summary['episodes']} | {errors}"
+    torque = f"{summary['torque_p99_max']:.2f} | {summary['torque_sat_max']:.1%}"
+    return f"{summary['falls']} / {summary['episodes']} | {errors} | {torque}"
 
 
 def report(
@@ -115,8 +129,8 @@ def report(
         raise TargetsError(f"no course result files (course*_seed*.json) in {', '.join(missing)}")
     bounds = BOUNDS[bounds_name]
     header = " | ".join(("falls", "RMS v_x m/s", "RMS v_y m/s", "RMS ω_z rad/s", "drift m",
-                         "mean ΔCoG ″"))  # fmt: skip
-    lines = [f"| condition | seed | {header} | verdict |", "|---" * 9 + "|"]
+                         "mean ΔCoG ″", "p99 \\|τ\\| / limit", "at limit"))  # fmt: skip
+    lines = [f"| condition | seed | {header} | verdict |", "|---" * 11 + "|"]
     ok = True
     for condition, pattern in CONDITIONS:
         rows = read_condition(folders, pattern)
@@ -130,7 +144,8 @@ def report(
         verdict = f"**{'; '.join(missed)}**" if missed else f"met ({spare:.0%} spare)"
         lines.append(f"| {condition} | **worst** | {_cells(worst)} | {verdict} |")
     bound_cells = " | ".join(f"≤ {bounds[k]:g}" for k in ERRORS)
-    lines.append(f"| bound ({bounds_name}) | | 0 (Table 2: ≥ 95 % survival) | {bound_cells} | |")
+    lines.append(f"| bound ({bounds_name}) | | 0 (Table 2: ≥ 95 % survival) | {bound_cells} | – "
+                 f"| ≤ {SATURATION:.0%} (nominal) | |")  # fmt: skip
     return "\n".join(lines), ok
 
 
