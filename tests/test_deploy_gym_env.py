@@ -54,6 +54,14 @@ def test_reset_is_seeded_and_noise_free_observations_by_default(env):
     np.testing.assert_array_equal(d1, d2)
 
 
+def test_an_unknown_reset_option_is_an_error_not_ignored(env):
+    """``options={"payload_kg": 14}`` would otherwise run nominal physics without a word."""
+    with pytest.raises(ValueError, match=r"'payload_kg'.*known: params, qpos, qvel.*fixed_params"):
+        env.reset(seed=0, options={"payload_kg": 14.0})
+    obs, _ = env.reset(seed=0, options={"params": fixed_params(env.targets, payload_kg=14.0)})
+    assert np.isfinite(obs).all() and env.params.payload is not None
+
+
 def test_step_info_and_truncation(env):
     env.reset(seed=0)
     home = env.index.home_ctrl

@@ -48,6 +48,10 @@ from quadjax.model import spot as spot_model
 __all__ = ["PushConfig", "SpotGymEnv", "fixed_params"]
 
 
+RESET_OPTIONS = ("params", "qpos", "qvel")
+"""The keys ``SpotGymEnv.reset(options=...)`` reads."""
+
+
 def fixed_params(
     targets: randomize_lib.DomainTargets,
     ground_friction: float | None = None,
@@ -280,11 +284,18 @@ class SpotGymEnv(gymnasium.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Home pose (+ the training reset noise unless ``reset_noise=False``).
 
-        ``options``: ``params`` (``DomainParams``: fixed physics for this episode), ``qpos`` [nq] /
-        ``qvel`` [nv] (exact initial state, overriding the noise).
+        ``options``: ``params`` (``DomainParams``: fixed physics for this episode, e.g.
+        ``fixed_params(env.targets, payload_kg=14)``), ``qpos`` [nq] / ``qvel`` [nv] (exact initial
+        state, overriding the noise); any other key is a ``ValueError``, not ignored.
         """
-        super().reset(seed=seed)
         options = options or {}
+        if unknown := sorted(set(options) - set(RESET_OPTIONS)):
+            raise ValueError(
+                f"unknown reset option(s) {', '.join(map(repr, unknown))}; known: "
+                f"{', '.join(RESET_OPTIONS)} (physics such as a payload go in through "
+                "params=fixed_params(env.targets, ...))"
+            )
+        super().reset(seed=seed)
         if "params" in options:
             params = options["params"]
         else:
