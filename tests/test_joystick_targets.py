@@ -170,6 +170,26 @@ def test_the_committed_yaw_weight_results_miss_only_the_drift():
     assert drift["2"] == 0.047 and drift["0"] == 0.014
 
 
+def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
+    """docs/joystick.md "The standing penalty at 1.0 with the aim": over seven seeds every bound
+    holds but the drift under 14 kg, which two seeds miss; the three of ``--seed 1`` keep 20 %
+    of every bound, and the torque headroom is back under 0.8 of the limit."""
+    base = ROOT / "docs/results/joystick_gpu_aim_stand"
+    folders = [base, base / "seed1", base / "seed2"]
+    table, ok = jt.report(folders, "gpu")
+    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    assert not ok and set(missed) == {"14 kg payload", "14 kg payload, 20 courses"}
+    assert "stand_drift_m 0.0629 > 0.05" in missed["14 kg payload, 20 courses"]
+    rows = [line.split(" | ") for line in table.splitlines() if " | " in line]
+    loaded = {c[1]: float(c[6]) for c in rows if c[0] == "| 14 kg payload, 20 courses"}
+    assert loaded.pop("**worst**") == 0.063 and len(loaded) == 7  # the worst, then seven seeds
+    assert sorted(k for k, v in loaded.items() if v > 0.05) == ["joystick_gpu_aim_stand/1",
+                                                                 "seed2/0"]  # fmt: skip
+    assert max(float(c[8]) for c in rows if c[1] == "**worst**") == 0.77  # p99 |τ| / limit
+    assert jt.report([base / "seed1"], "gpu", margin=0.2)[1]
+    assert "rms_wz" not in "".join(missed.values())  # ω_z at 40 ms: 0.099, 21 % inside
+
+
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
 # a result file with one summary, as the real evaluation does.
 FAKE_EVAL = """import json, sys
