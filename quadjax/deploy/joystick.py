@@ -49,6 +49,8 @@ SETTLE_S = 0.5
 """Seconds after every command change that the tracking figures leave out."""
 HEIGHT_KEYS = ("cog_dev_in", "cog_offset_in")
 """The per-segment COM height figures (over all of a segment's samples)."""
+STAND_KEYS = ("stand_drift_m", "stand_feet_m")
+"""The zero-command segments' figures (None elsewhere); ``overall`` takes the largest."""
 BIAS_KEYS = ("bias_vx", "bias_vy", "bias_wz")
 """The per-segment signed mean tracking errors (over the settled samples)."""
 
@@ -230,18 +232,16 @@ def tracking_figures(
         row.update(_bias(err[settled]))
         for key in HEIGHT_KEYS:
             row[key] = float(np.mean(series[key][mine])) if mine.any() else None
-        row["stand_drift_m"] = row["stand_feet_m"] = None
+        row.update(dict.fromkeys(STAND_KEYS))
         if not any(seg.command) and settled.any():
             xy = series["base_xy"][settled]
             row["stand_drift_m"] = float(np.hypot(*(xy[-1] - xy[0])))
             feet = series["feet_xy"][settled]  # [n, 4, 2]
             row["stand_feet_m"] = float(np.max(np.linalg.norm(feet[-1] - feet[0], axis=-1)))
         segments.append(row)
-    drifts = [s["stand_drift_m"] for s in segments if s["stand_drift_m"] is not None]
-    feet = [s["stand_feet_m"] for s in segments if s["stand_feet_m"] is not None]
-    overall = {**_rms(err[settled_all]), "fell": bool(fell),
-               "stand_drift_m": max(drifts) if drifts else None,
-               "stand_feet_m": max(feet) if feet else None,
+    stands = {key: max((s[key] for s in segments if s[key] is not None), default=None)
+              for key in STAND_KEYS}  # fmt: skip
+    overall = {**_rms(err[settled_all]), "fell": bool(fell), **stands,
                "seconds": float(len(series["time_s"]) * ctrl_dt)}  # fmt: skip
     return {"segments": segments, "overall": overall}
 
@@ -264,7 +264,7 @@ def summarize(results: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """Over episodes: the ``evaluate.summarize`` keys, the mean and worst ``overall`` tracking
     figures, and per segment the mean of each figure over the episodes that reached it."""
     out = ev.summarize([r["episode"] for r in results])
-    keys = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m", "stand_feet_m")
+    keys = ("rms_vx", "rms_vy", "rms_wz", *STAND_KEYS)
     for key in keys:
         values = [r["overall"][key] for r in results if r["overall"][key] is not None]
         out[key] = float(np.mean(values)) if values else None
