@@ -98,21 +98,27 @@ def judge(
     missed = []
     for key in ERRORS:
         value, bound = worst[key], bounds[key]
-        if value > bound:
-            missed.append(f"{key} {value:.4f} > {bound:g}")
-        elif value > bound * (1 - margin):
-            missed.append(f"{key} {value:.4f}: {(bound - value) / bound:.0%} spare")
+        missed.append(_against(f"{key} {value:.4f}", value, bound, f"{bound:g}", margin))
     if condition == "Table 2":
         if worst["survival"] < TABLE2_SURVIVAL:
             missed.append(f"survival {worst['survival']:.0%}")
     elif worst["falls"]:
         missed.append(f"falls {worst['falls']}")
-    if condition == "nominal" and worst["torque_sat_max"] > SATURATION * (1 - margin):
-        share = worst["torque_sat_max"]
-        missed.append(f"at the torque limit {share:.1%} of steps" + (
-            f" > {SATURATION:.0%}" if share > SATURATION else
-            f": {(SATURATION - share) / SATURATION:.0%} spare"))  # fmt: skip
-    return worst, missed
+    if condition == "nominal":
+        share, bound = worst["torque_sat_max"], SATURATION
+        text = f"at the torque limit {share:.1%} of steps"
+        missed.append(_against(text, share, bound, f"{bound:.0%}", margin))
+    return worst, [miss for miss in missed if miss]
+
+
+def _against(figure: str, value: float, bound: float, bound_text: str, margin: float) -> str:
+    """``"FIGURE > BOUND"`` past the bound, ``"FIGURE: x % spare"`` within ``margin`` of it, else
+    empty."""
+    if value > bound:
+        return f"{figure} > {bound_text}"
+    if value > bound * (1 - margin):
+        return f"{figure}: {(bound - value) / bound:.0%} spare"
+    return ""
 
 
 def _cells(summary: dict) -> str:
