@@ -38,9 +38,9 @@ def _verdict(row: str) -> str:
     return row.split(" | ")[-1]
 
 
-def _drift_per_seed(table: str) -> dict[str, float]:
-    """The nominal course's drift while standing, by seed (the worst row left out)."""
-    rows = (line.split(" | ") for line in table.splitlines() if line.startswith("| nominal |"))
+def _drift_per_seed(table: str, condition: str = "nominal") -> dict[str, float]:
+    """A condition's drift while standing, by seed (the worst row left out)."""
+    rows = (line.split(" | ") for line in table.splitlines() if line.startswith(f"| {condition} |"))
     return {cells[1]: float(cells[6]) for cells in rows if "worst" not in cells[1]}
 
 
@@ -177,15 +177,15 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
     base = ROOT / "docs/results/joystick_gpu_aim_stand"
     folders = [base, base / "seed1", base / "seed2"]
     table, ok = jt.report(folders, "gpu")
-    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    worst = _worst(table)
+    missed = {name: _verdict(row) for name, row in worst.items() if "met (" not in row}
     assert not ok and set(missed) == {"14 kg payload", "14 kg payload, 20 courses"}
     assert "stand_drift_m 0.0629 > 0.05" in missed["14 kg payload, 20 courses"]
-    rows = [line.split(" | ") for line in table.splitlines() if " | " in line]
-    loaded = {c[1]: float(c[6]) for c in rows if c[0] == "| 14 kg payload, 20 courses"}
-    assert loaded.pop("**worst**") == 0.063 and len(loaded) == 7  # the worst, then seven seeds
+    loaded = _drift_per_seed(table, "14 kg payload, 20 courses")
+    assert float(worst["14 kg payload, 20 courses"].split(" | ")[6]) == 0.063 and len(loaded) == 7
     assert sorted(k for k, v in loaded.items() if v > 0.05) == ["joystick_gpu_aim_stand/1",
                                                                  "seed2/0"]  # fmt: skip
-    assert max(float(c[8]) for c in rows if c[1] == "**worst**") == 0.77  # p99 |τ| / limit
+    assert max(float(row.split(" | ")[8]) for row in worst.values()) == 0.77  # p99 |τ| / limit
     assert jt.report([base / "seed1"], "gpu", margin=0.2)[1]
     assert "rms_wz" not in "".join(missed.values())  # ω_z at 40 ms: 0.099, 21 % inside
 
