@@ -65,6 +65,19 @@ def test_the_course_and_a_file_schedule_parse(tmp_path):
     assert joystick.parse_command("1,-0.2,0.5") == (1.0, -0.2, 0.5)
 
 
+def test_the_starts_schedule_asks_every_command_from_a_stand():
+    starts = joystick.parse_schedule("starts")
+    commands = [s.command for s in starts]
+    assert commands[0::2] == [(0.0, 0.0, 0.0)] * 9  # a stand before and after every command
+    moving = commands[1::2]
+    assert all(sum(c != 0 for c in command) == 1 for command in moving)  # one axis each
+    for axis in range(3):  # both ways on every axis, a slow command among them
+        values = [c[axis] for c in moving if c[axis]]
+        assert min(values) < 0 < max(values) and min(abs(v) for v in values) <= 0.4
+    assert (1.5, 0.0, 0.0) in moving and (-0.6, 0.0, 0.0) in moving  # the v_x range's ends
+    assert all(s.seconds > 2 * joystick.SETTLE_S for s in starts)
+
+
 @pytest.mark.parametrize(
     "text",
     ["[]", "{}", "[[1, 0, 0]]", "[[0, 1, 0, 0]]", "[[-1, 1, 0, 0]]", '[[1, "a", 0, 0]]',

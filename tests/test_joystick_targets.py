@@ -38,6 +38,11 @@ def _verdict(row: str) -> str:
     return row.split(" | ")[-1]
 
 
+def _courses_met(table: str) -> bool:
+    """Every condition of the issue's course met (the ``starts`` schedule left out)."""
+    return all("met (" in _verdict(row) for name, row in _worst(table).items() if name != jt.STARTS)
+
+
 def _drift_per_seed(table: str, condition: str = "nominal") -> dict[str, float]:
     """A condition's drift while standing, by seed (the worst row left out)."""
     rows = (line.split(" | ") for line in table.splitlines() if line.startswith(f"| {condition} |"))
@@ -105,7 +110,8 @@ def test_the_torque_headroom_is_shown_everywhere_and_held_at_nominal(tmp_path):
 
 def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
     """docs/joystick.md "Where the presets stand": of the preset's worst seeds, only ω_z at 40 ms
-    (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss."""
+    (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss on
+    the course; from a stand, every seed stands through one of the ``starts`` commands."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_stand"], "gpu")
     missed = {
         name: _verdict(row) for name, row in _worst(table).items() if "met" not in _verdict(row)
@@ -115,10 +121,13 @@ def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
         "latency 40 ms, 20 courses",
         "ground friction 0.35",
         "ground friction 0.35, 20 courses",
+        jt.STARTS,
     }
     assert "rms_wz 0.1278 > 0.125" in missed["latency 40 ms, 20 courses"]
     assert "cog_dev_in 0.1618 > 0.15" in missed["ground friction 0.35, 20 courses"]
-    keys = ("rms_wz", "cog_dev_in", "rms_wz", "cog_dev_in")  # in CONDITIONS' order
+    assert "start_shortfall 1.01 > 0.5" in missed[jt.STARTS]
+    assert table.count("| shortfall 1.0") == 3  # each seed's row: 1.00, 1.01, 1.00
+    keys = ("rms_wz", "cog_dev_in", "rms_wz", "cog_dev_in", "start_shortfall")  # CONDITIONS' order
     assert all(key in value for value, key in zip(missed.values(), keys, strict=True))
 
 
@@ -128,9 +137,10 @@ def test_the_committed_aim_results_meet_the_bounds_on_three_seeds_and_not_on_six
     seeds of ``--seed 1``, seed 2 barely turns right in place, so the nominal ω_z is missed."""
     aim = ROOT / "docs/results/joystick_gpu_aim"
     table, ok = jt.report([aim], "gpu")
-    assert ok and "**" not in table.replace("**worst**", "")
+    assert _courses_met(table) and "start_shortfall 0.64 > 0.5" in _worst(table)[jt.STARTS]
     table, ok = jt.report([aim], "gpu", margin=0.1)
-    missed = [row for row in _worst(table).values() if "met (" not in row]
+    worst = _worst(table)
+    missed = [row for name, row in worst.items() if "met (" not in row and name != jt.STARTS]
     assert not ok and len(missed) == 1 and "rms_wz 0.1127: 10% spare" in missed[0]
     assert missed[0].startswith("| latency 40 ms, 20 courses |")
     table, ok = jt.report([aim, aim / "seed1"], "gpu")
@@ -179,15 +189,39 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
     table, ok = jt.report(folders, "gpu")
     worst = _worst(table)
     missed = {name: _verdict(row) for name, row in worst.items() if "met (" not in row}
-    assert not ok and set(missed) == {"14 kg payload", "14 kg payload, 20 courses"}
+    assert not ok and set(missed) == {"14 kg payload", "14 kg payload, 20 courses", jt.STARTS}
+    assert "start_shortfall 1.02 > 0.5" in missed[jt.STARTS]  # 6 of 7 seeds stand through one
     assert "stand_drift_m 0.0629 > 0.05" in missed["14 kg payload, 20 courses"]
     loaded = _drift_per_seed(table, "14 kg payload, 20 courses")
     assert float(worst["14 kg payload, 20 courses"].split(" | ")[6]) == 0.063 and len(loaded) == 7
     assert sorted(k for k, v in loaded.items() if v > 0.05) == ["joystick_gpu_aim_stand/1",
                                                                  "seed2/0"]  # fmt: skip
     assert max(float(row.split(" | ")[8]) for row in worst.values()) == 0.77  # p99 |τ| / limit
-    assert jt.report([base / "seed1"], "gpu", margin=0.2)[1]
+    assert _courses_met(jt.report([base / "seed1"], "gpu", margin=0.2)[0])
     assert "rms_wz" not in "".join(missed.values())  # ω_z at 40 ms: 0.099, 21 % inside
+
+
+def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_seeds_only():
+    """docs/joystick.md "The standing penalty at 2.0, and the stand-still penalty": seeds 0–2
+    keep 19 % of every bound; two of the three of ``--seed 1`` drift to or past it on the
+    nominal course; the stand-still penalty beside 1.0 stands still but one seed does not back up on
+    μ 0.35."""
+    base = ROOT / "docs/results/joystick_gpu_aim_stand2"
+    table, ok = jt.report([base], "gpu", margin=0.1)
+    worst = _worst(table)
+    verdicts = [_verdict(row) for name, row in worst.items() if name != jt.STARTS]
+    assert _courses_met(table) and min(int(v.split("(")[1].split("%")[0]) for v in verdicts) == 19
+    assert not ok and "start_shortfall 1.01 > 0.5" in worst[jt.STARTS]  # from a stand: no
+    table, ok = jt.report([base, base / "seed1"], "gpu")
+    drift = _drift_per_seed(table)
+    assert not ok and drift["seed1/2"] == 0.058 and drift["seed1/0"] == 0.050  # 0.0501: over
+    assert max(v for k, v in drift.items() if "seed1" not in k) < 0.02
+    table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim_still"], "gpu")
+    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met" not in row}
+    assert not ok and set(missed) == {"ground friction 0.35", "ground friction 0.35, 20 courses",
+                                      jt.STARTS}  # fmt: skip
+    assert "rms_vx 0.1723 > 0.1" in missed["ground friction 0.35"]
+    assert max(_drift_per_seed(table, "14 kg payload, 20 courses").values()) == 0.024
 
 
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
@@ -200,7 +234,12 @@ out = args[args.index("--json") + 1]
 summary = {"episodes": int(args[args.index("--episodes") + 1]), "falls": 0, "rms_vx": 0.05,
            "rms_vy": 0.04, "rms_wz": 0.07, "stand_drift_m": 0.02, "cog_dev_in": 0.1}
 gait = {"torque_p99_max": 0.6, "torque_sat_max": 0.001}
-json.dump({"tracking": {"summary": summary}, "summary": gait}, open(out, "w"))
+segments = [{"command": [0.0, 0.0, 0.0], "reached": True, "bias_vx": 0.0, "bias_vy": 0.0,
+             "bias_wz": 0.0},
+            {"command": [0.3, 0.0, 0.0], "reached": True, "bias_vx": 0.06, "bias_vy": 0.0,
+             "bias_wz": 0.0}]
+episodes = [{"segments": segments}]
+json.dump({"tracking": {"summary": summary, "episodes": episodes}, "summary": gait}, open(out, "w"))
 """
 
 
@@ -219,8 +258,10 @@ def test_the_eval_script_writes_what_the_targets_tool_reads(tmp_path):
     calls = [
         json.loads(line) for line in (tmp_path / "fake_eval.py.calls").read_text().splitlines()
     ]
-    assert len(calls) == 18 and all(c[:5] == ["RUN", "--seed-index", c[2], "--command-schedule",
-                                              "course"] for c in calls)  # fmt: skip
+    assert len(calls) == 20 and all(c[:4] == ["RUN", "--seed-index", c[2], "--command-schedule"]
+                                    for c in calls)  # fmt: skip
+    schedules = [c[4] for c in calls]
+    assert schedules == (["course"] * 9 + ["starts"]) * 2
     latency20 = [
         c for c in calls if "--latency-steps" in c and c[c.index("--episodes") + 1] == "20"
     ]
@@ -228,6 +269,7 @@ def test_the_eval_script_writes_what_the_targets_tool_reads(tmp_path):
     table, ok = jt.report([out], "gpu")
     assert ok and table.count("**worst**") == len(jt.CONDITIONS)  # every condition, both seeds
     assert "| latency 40 ms, 20 courses | 2 | 0 / 20 |" in table
+    assert "| starts from a stand | 2 | 0 / 2 |" in table and "shortfall 0.20 |" in table
     proc = subprocess.run(["bash", script, "RUN", str(out)], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert proc.returncode == 2 and "usage" in proc.stderr

@@ -6,7 +6,8 @@
 # writes into OUT, per seed S: course_seedS.json (nominal, 2 courses), course_table2_seedS.json
 # (Table 2 physics, 20), envelope/{strength075,payload14,latency2,friction035}_seedS.json (the
 # walker envelope's corners, 4 each) and envelope20/{payload14,latency2,friction035}_seedS.json
-# (20 each), each with its PNG and log. Then: python tools/joystick_targets.py OUT.
+# (20 each) and starts_seedS.json (the `starts` schedule, every command from a stand, nominal, 2),
+# each with its PNG and log. Then: python tools/joystick_targets.py OUT.
 # QUADJAX_EVAL_QUICK=1 runs one course per condition (a check of the plumbing, not a result);
 # JOYSTICK_EVAL_ARGS adds flags to every evaluation (e.g. --ground-reference).
 set -euo pipefail
@@ -18,9 +19,9 @@ py=${PYTHON:-python3}
 quick=${QUADJAX_EVAL_QUICK:-0}
 n() { if [ "$quick" = 1 ]; then echo 1; else echo "$1"; fi; }
 mkdir -p "$out/envelope" "$out/envelope20"
-ev() {  # ev FILE EPISODES [ARGS...], for seed $s
+ev() {  # ev FILE EPISODES [ARGS...], for seed $s, on the schedule $schedule (default course)
   local file=$1 episodes=$2; shift 2
-  "$py" -m quadjax.eval "$run" --seed-index "$s" --command-schedule course \
+  "$py" -m quadjax.eval "$run" --seed-index "$s" --command-schedule "${schedule:-course}" \
     --episodes "$(n "$episodes")" "$@" ${JOYSTICK_EVAL_ARGS:-} --json "$out/$file" > "$out/${file%.json}.log" 2>&1 \
     || { echo "error: $file failed (log: $out/${file%.json}.log)" >&2; exit 1; }
 }
@@ -34,5 +35,6 @@ for s in "$@"; do
   ev "envelope20/payload14_seed$s.json" 20 --payload 14
   ev "envelope20/latency2_seed$s.json" 20 --latency-steps 2
   ev "envelope20/friction035_seed$s.json" 20 --friction 0.35
+  schedule=starts ev "starts_seed$s.json" 2
   echo "seed $s: done ($out)"
 done

@@ -8,7 +8,8 @@ them and docs/results/joystick_*/ keep them (``python -m quadjax.eval RUN --seed
 another call's 3-5). Each condition present is read: the nominal course (``course_seed*.json``),
 Table 2 physics (``course_table2_seed*.json``), the four corners of the walker envelope
 (``envelope/*_seed*.json``) and the three marginal ones over 20 courses
-(``envelope20/*_seed*.json``); each may be gzipped (``.json.gz``: docs/results keeps its
+(``envelope20/*_seed*.json``) and the ``starts`` schedule from a stand (``starts_seed*.json``,
+nominal physics); each may be gzipped (``.json.gz``: docs/results keeps its
 20-course files so). Printed as Markdown: per condition, one row per seed and the worst
 of them, with what it misses (in bold) or ``met`` and the smallest share spare, (bound − worst) /
 bound.
@@ -19,7 +20,11 @@ Bounds (docs/joystick.md "Where the presets stand"): ``cpu`` RMS v_x 0.20 m/s, v
 survival on each seed. The torque headroom is printed beside them (the eval's gait figures): the
 worst joint's p99 |τ| as a share of its limit, and the share of steps its worst joint spends at
 the limit, which the nominal course holds to the walker's target (≤ 1 % on every joint,
-docs/gait.md); the other conditions show it without a bound.
+docs/gait.md); the other conditions show it without a bound. On the ``starts`` schedule every
+command begins from a stand; beside the bounds above, each moving segment's shortfall (the mean
+of v_cmd − v on the commanded axis over the command, 1 for a robot that stands through it) is
+held to at most ``START_SHORTFALL`` on every episode of every seed: a dead band about the zero
+command, which the pooled RMS of a long schedule can hide, fails it.
 
 Exit code 0 when every worst seed meets every bound with at least ``--margin`` to spare (default
 0: met), 1 when one does not, 2 with one line for a folder without result files.
@@ -53,7 +58,11 @@ CONDITIONS = (
     ("14 kg payload, 20 courses", "envelope20/payload14_seed*.json"),
     ("latency 40 ms, 20 courses", "envelope20/latency2_seed*.json"),
     ("ground friction 0.35, 20 courses", "envelope20/friction035_seed*.json"),
+    ("starts from a stand", "starts_seed*.json"),
 )
+STARTS, STARTS_FILES = CONDITIONS[-1]
+START_SHORTFALL = 0.5  # at most half of a command not followed, on its axis (the starts schedule)
+_AXES = ("bias_vx", "bias_vy", "bias_wz")
 TABLE2_SURVIVAL = 0.95
 TORQUE = ("torque_p99_max", "torque_sat_max")  # the eval's gait summary, shares of the limit
 SATURATION = 0.01  # at most this share of steps at the limit on every joint, nominal
@@ -82,8 +91,24 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
             keys = (*ERRORS, "falls", "episodes", *TORQUE)
             if gaps := [key for key in keys if summary.get(key) is None]:
                 raise TargetsError(f"{path}: no {', '.join(gaps)} (not a built-in course result?)")
+            if pattern == STARTS_FILES:
+                summary["start_shortfall"] = start_shortfall(result["tracking"]["episodes"])
             out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
     return out
+
+
+def start_shortfall(episodes: Sequence[dict]) -> float | None:
+    """The largest share of a command not followed over the reached moving segments of the
+    episodes: mean(v_cmd − v) / v_cmd on the command's largest axis (the segment's ``bias_*``);
+    0 on the command, 1 standing through it; None without moving segments."""
+    shares = []
+    for episode in episodes:
+        for segment in episode["segments"]:
+            command = segment["command"]
+            axis = max(range(3), key=lambda i: abs(command[i]))
+            if command[axis] and segment["reached"] and segment[_AXES[axis]] is not None:
+                shares.append(segment[_AXES[axis]] / command[axis])
+    return max(shares) if shares else None
 
 
 def judge(
@@ -104,6 +129,11 @@ def judge(
             missed.append(f"survival {worst['survival']:.0%}")
     elif worst["falls"]:
         missed.append(f"falls {worst['falls']}")
+    if condition == STARTS:
+        worst["start_shortfall"] = max(s["start_shortfall"] or 0.0 for _, s in rows)
+        value = worst["start_shortfall"]
+        text = f"start_shortfall {value:.2f}"
+        missed.append(_against(text, value, START_SHORTFALL, f"{START_SHORTFALL:g}", margin))
     if condition == "nominal":
         share, bound = worst["torque_sat_max"], SATURATION
         text = f"at the torque limit {share:.1%} of steps"
@@ -143,15 +173,19 @@ def report(
         if not rows:
             continue
         for label, summary in rows:
-            lines.append(f"| {condition} | {label} | {_cells(summary)} | |")
+            note = f"shortfall {summary['start_shortfall']:.2f}" if condition == STARTS else ""
+            lines.append(f"| {condition} | {label} | {_cells(summary)} | {note} |")
         worst, missed = judge(rows, bounds, condition, margin)
         ok &= not missed
         spare = min((bounds[k] - worst[k]) / bounds[k] for k in ERRORS)
+        if condition == STARTS:
+            spare = min(spare, 1 - worst["start_shortfall"] / START_SHORTFALL)
         verdict = f"**{'; '.join(missed)}**" if missed else f"met ({spare:.0%} spare)"
         lines.append(f"| {condition} | **worst** | {_cells(worst)} | {verdict} |")
     bound_cells = " | ".join(f"≤ {bounds[k]:g}" for k in ERRORS)
     lines.append(f"| bound ({bounds_name}) | | 0 (Table 2: ≥ 95 % survival) | {bound_cells} | – "
-                 f"| ≤ {SATURATION:.0%} (nominal) | |")  # fmt: skip
+                 f"| ≤ {SATURATION:.0%} (nominal) "
+                 f"| starts: shortfall ≤ {START_SHORTFALL:g} |")  # fmt: skip
     return "\n".join(lines), ok
 
 

@@ -75,8 +75,28 @@ COURSES: dict[str, tuple[Segment, ...]] = {
         Segment(3.0, (-0.5, 0.0, 0.0)),  # back up
         Segment(5.0, (0.0, 0.0, 0.0)),  # stop
     ),
+    "starts": (
+        Segment(3.0, (0.0, 0.0, 0.0)),  # stand
+        *(
+            segment
+            for command in (
+                (0.3, 0.0, 0.0),  # walk off slowly
+                (-0.3, 0.0, 0.0),  # back off slowly
+                (1.5, 0.0, 0.0),  # the forward range's end
+                (-0.6, 0.0, 0.0),  # the backward range's end
+                (0.0, 0.25, 0.0),  # side-step left, slowly
+                (0.0, -0.25, 0.0),  # side-step right, slowly
+                (0.0, 0.0, 0.4),  # turn left, slowly
+                (0.0, 0.0, -0.4),  # turn right, slowly
+            )
+            for segment in (Segment(3.0, command), Segment(3.0, (0.0, 0.0, 0.0)))
+        ),
+    ),
 }
-"""Built-in schedules by name (``--command-schedule course``)."""
+"""Built-in schedules by name (``--command-schedule course``). ``course`` is the issue's course
+(each command from the last one's motion but the first); ``starts`` asks every command from a
+stand: slow ones on each axis and the ends of the v_x range, each followed by a stand, so that a
+policy which stands through a small command (a dead band about the zero command) shows."""
 
 
 def parse_command(text: str) -> tuple[float, float, float]:
