@@ -199,6 +199,10 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
     assert max(float(row.split(" | ")[8]) for row in worst.values()) == 0.77  # p99 |τ| / limit
     assert _courses_met(jt.report([base / "seed1"], "gpu", margin=0.2)[0])
     assert "rms_wz" not in "".join(missed.values())  # ω_z at 40 ms: 0.099, 21 % inside
+    # docs/joystick.md names seed 0 for users: every condition with 10 % to spare, starts too.
+    for condition, pattern in jt.CONDITIONS:
+        rows = [row for row in jt.read_condition([base], pattern) if row[0] == 0]
+        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.1)[1], condition
 
 
 def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_seeds_only():
