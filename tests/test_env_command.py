@@ -49,6 +49,30 @@ def test_a_share_of_turns_in_place_zeroes_only_the_linear_part_of_those_draws():
     assert np.all(np.linalg.norm(plain[turn, :2], axis=1) > 0)  # they were moving draws
 
 
+def test_a_share_of_one_axis_commands_keeps_one_component_of_those_draws():
+    keys = jax.random.split(jax.random.PRNGKey(0), 6000)
+    config = CommandConfig(enabled=True, zero_share=0.25, turn_share=0.1, axis_share=0.3)
+    draws = np.asarray(jax.vmap(lambda k: command.sample(k, config))(keys))
+    moving = np.count_nonzero(draws, axis=1)
+    assert abs((moving == 0).mean() - 0.25) < 0.03
+    # The turns (ω_z alone) of turn_share and a third of the axis draws; v_x or v_y alone: the rest.
+    alone = [(moving == 1) & (draws[:, axis] != 0) for axis in range(3)]
+    assert abs(alone[2].mean() - (0.1 + 0.3 / 3)) < 0.03
+    assert all(abs(alone[axis].mean() - 0.3 / 3) < 0.02 for axis in (0, 1))
+    assert abs((moving == 3).mean() - 0.35) < 0.03  # the uniform draws of all three
+    for axis, (low, high) in enumerate((config.vx_range, config.vy_range, config.wz_range)):
+        values = draws[alone[axis], axis]  # the whole range, slow ones as often as fast ones
+        assert values.min() < low + 0.1 and values.max() > high - 0.1
+    slow = alone[0] & (np.abs(draws[:, 0]) < 0.35)  # walk off slowly: 0.1 × 0.7 / 2.1 of draws
+    assert abs(slow.mean() - 0.1 * 0.7 / 2.1) < 0.01
+    # The same uniform number decides: the zero commands and the turns are those without it.
+    plain = CommandConfig(enabled=True, zero_share=0.25, turn_share=0.1)
+    before = np.asarray(jax.vmap(lambda k: command.sample(k, plain))(keys))
+    np.testing.assert_array_equal(moving == 0, np.all(before == 0.0, axis=1))
+    turns = np.all(before[:, :2] == 0.0, axis=1) & (before[:, 2] != 0)
+    assert np.all(alone[2][turns]) and turns.sum() > 400
+
+
 def test_resampling_happens_only_on_the_interval():
     old, key = jnp.asarray([0.3, 0.1, -0.2]), jax.random.PRNGKey(1)
     fresh = command.sample(key, CONFIG)
@@ -161,6 +185,7 @@ def test_still_is_the_legs_speed_only_while_told_to_stand():
 def test_bad_command_configs_are_refused():
     for bad in ({"vx_range": (1.0, -1.0)}, {"zero_share": 1.5}, {"resample_s": -1.0},
                 {"turn_share": -0.1}, {"zero_share": 0.8, "turn_share": 0.3},
+                {"axis_share": -0.1}, {"zero_share": 0.5, "turn_share": 0.2, "axis_share": 0.4},
                 {"linear_sigma": 0.0}, {"angular_weight": -1.0},
                 {"progress_weight": -0.1}, {"standing_weight": -1.0},
                 {"pose_weight": -0.5}, {"still_weight": -0.01}):  # fmt: skip

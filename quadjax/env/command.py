@@ -39,17 +39,26 @@ COMMAND_SIZE = 3
 
 
 def sample(key: jax.Array, config: CommandConfig) -> jax.Array:
-    """[3] a command ~ U(ranges); zero with probability ``zero_share``, and a turn in place
-    (v_x = v_y = 0) with probability ``turn_share``, both decided by one uniform number."""
+    """[3] a command ~ U(ranges); zero with probability ``zero_share``, a turn in place
+    (v_x = v_y = 0) with probability ``turn_share`` and a command along one axis (chosen
+    uniformly, the other two 0) with probability ``axis_share``, all decided by one uniform
+    number (in that order)."""
     key_zero, key_value = jax.random.split(key)
     low = jnp.asarray([config.vx_range[0], config.vy_range[0], config.wz_range[0]], jnp.float32)
     high = jnp.asarray([config.vx_range[1], config.vy_range[1], config.wz_range[1]], jnp.float32)
+    if config.axis_share:  # its own key only when on, so the draws without it are unchanged
+        key_value, key_axis = jax.random.split(key_value)
     value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
     u = jax.random.uniform(key_zero, ())
+    keep = jnp.ones(COMMAND_SIZE)  # which components a draw keeps; the narrowest share wins
+    if config.axis_share:
+        axis = jax.random.randint(key_axis, (), 0, COMMAND_SIZE)
+        along = u < config.zero_share + config.turn_share + config.axis_share
+        keep = jnp.where(along, jax.nn.one_hot(axis, COMMAND_SIZE), keep)
     if config.turn_share:  # below zero_share the zero command wins anyway
         turn = u < config.zero_share + config.turn_share
-        value = jnp.where(turn, value * jnp.asarray([0.0, 0.0, 1.0]), value)
-    return jnp.where(u < config.zero_share, 0.0, value)
+        keep = jnp.where(turn, jnp.asarray([0.0, 0.0, 1.0]), keep)
+    return jnp.where(u < config.zero_share, 0.0, value * keep)
 
 
 def resample(

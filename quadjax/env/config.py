@@ -233,6 +233,12 @@ class CommandConfig:
     ``zero_share`` (the two add up to at most 1); 0: none beyond the uniform draws (whose
     ‖v_xy‖ is rarely near 0). Decided by the same uniform number as the zero command, so at 0
     the draws are those of before the option."""
+    axis_share: float = 0.0
+    """Share of the draws that move along one axis only: v_x, v_y or ω_z, chosen uniformly, drawn
+    from its range, the other two 0 (so slow commands on one axis, rare among the uniform draws
+    of all three, come as often as fast ones). Beside ``zero_share`` and ``turn_share`` (the three
+    add up to at most 1), decided by the same uniform number after them; 0: none, the draws those
+    of before the option."""
     resample_s: float = 5.0
     """A new command every this many seconds of an episode (0: one command per episode)."""
     linear_weight: float = 1.0
@@ -268,6 +274,11 @@ class CommandConfig:
         if not 0 <= self.turn_share <= 1 - self.zero_share:
             raise ValueError(
                 f"command turn_share must lie in [0, 1 - zero_share], got {self.turn_share}"
+            )
+        if not 0 <= self.axis_share <= 1 - self.zero_share - self.turn_share:
+            raise ValueError(
+                f"command axis_share must lie in [0, 1 - zero_share - turn_share], "
+                f"got {self.axis_share}"
             )
         if self.resample_s < 0:
             raise ValueError(f"command resample_s must be >= 0 (0: never), got {self.resample_s}")
