@@ -206,9 +206,10 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
 
 
 def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_seeds_only():
-    """docs/joystick.md "The standing penalty at 2.0, and the stand-still penalty": seeds 0–2
-    keep 19 % of every bound; two of the three of ``--seed 1`` drift to or past it on the
-    nominal course; the stand-still penalty beside 1.0 stands still but one seed does not back up on
+    """docs/joystick.md "The standing penalty at 2.0, the stand-still penalty, and starting from
+    a stand": seeds 0–2 keep 19 % of every bound of the course and stand through a slow command
+    from a stand; two of the three of ``--seed 1`` drift to or past the bound on the nominal
+    course; the stand-still penalty beside 1.0 stands still but one seed does not back up on
     μ 0.35."""
     base = ROOT / "docs/results/joystick_gpu_aim_stand2"
     table, ok = jt.report([base], "gpu", margin=0.1)
