@@ -89,6 +89,38 @@ def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
     assert jt.main([str(tmp_path)]) == 2 and "no torque_p99_max" in capsys.readouterr().err
 
 
+def _segment(command, bias, reached=True):
+    biases = dict(zip(jt._AXES, (bias if c else 0.0 for c in command), strict=True))
+    return {"command": list(command), "reached": reached, **biases}
+
+
+def _write_starts(folder: Path, seed: int, *segments) -> None:
+    text = json.dumps({"tracking": {"summary": GOOD, "episodes": [{"segments": list(segments)}]},
+                       "summary": TORQUE})  # fmt: skip
+    (folder / f"starts_seed{seed}.json").write_text(text)
+
+
+def test_a_command_stood_through_from_a_stand_misses_the_shortfall(tmp_path, capsys):
+    _write(tmp_path, "course_seed0.json")
+    _write(tmp_path, "course_seed1.json")
+    stand = _segment((0.0, 0.0, 0.0), 0.0)
+    _write_starts(tmp_path, 0, stand, _segment((0.3, 0, 0), 0.06), _segment((0, 0, -0.4), -0.1))
+    fell = _segment((0, 0.25, 0), 0.25, reached=False)
+    _write_starts(tmp_path, 1, stand, _segment((-0.3, 0, 0), -0.3), fell)
+    assert jt.start_shortfall([{"segments": [stand]}]) is None  # nothing asked to move
+    table, ok = jt.report([tmp_path], "gpu")
+    assert "| starts from a stand | 0 | 0 / 2 |" in table and "| shortfall 0.25 |" in table
+    assert "| shortfall 1.00 |" in table  # seed 1 stood through −0.3 m/s (the fall not counted)
+    assert not ok and "**start_shortfall 1.00 > 0.5**" in _worst(table)["starts from a stand"]
+    (tmp_path / "starts_seed1.json").unlink()
+    table, ok = jt.report([tmp_path], "gpu", margin=0.6)  # 0.25 of 0.5: half of it spare
+    assert not ok and "start_shortfall 0.25: 50% spare" in _worst(table)["starts from a stand"]
+    assert jt.report([tmp_path], "gpu", margin=0.3)[1]
+    _write(tmp_path, "starts_seed1.json")  # a summary without its segments
+    assert jt.main([str(tmp_path)]) == 2
+    assert "not a starts result" in capsys.readouterr().err
+
+
 def test_the_torque_headroom_is_shown_everywhere_and_held_at_nominal(tmp_path):
     """The worst joint's p99 |τ| and time at the limit, per seed and worst; nominal holds the
     walker's target (at the limit on ≤ 1 % of the steps), the other conditions only show it."""

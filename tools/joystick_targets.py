@@ -23,8 +23,8 @@ the limit, which the nominal course holds to the walker's target (≤ 1 % on eve
 docs/gait.md); the other conditions show it without a bound. On the ``starts`` schedule every
 command begins from a stand; beside the bounds above, each moving segment's shortfall (the mean
 of v_cmd − v on the commanded axis over the command, 1 for a robot that stands through it) is
-held to at most ``START_SHORTFALL`` on every episode of every seed: a dead band about the zero
-command, which the pooled RMS of a long schedule can hide, fails it.
+held to at most ``START_SHORTFALL`` (either bounds) on every episode of every seed: a dead band
+about the zero command, which the pooled RMS of a long schedule can hide, fails it.
 
 Exit code 0 when every worst seed meets every bound with at least ``--margin`` to spare (default
 0: met), 1 when one does not, 2 with one line for a folder without result files.
@@ -92,6 +92,8 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
             if gaps := [key for key in keys if summary.get(key) is None]:
                 raise TargetsError(f"{path}: no {', '.join(gaps)} (not a built-in course result?)")
             if pattern == STARTS_FILES:
+                if "episodes" not in result["tracking"]:
+                    raise TargetsError(f"{path}: no per-episode segments (not a starts result?)")
                 summary["start_shortfall"] = start_shortfall(result["tracking"]["episodes"])
             out.append((f"{folder.name}/{seed}" if len(folders) > 1 else seed, summary))
     return out
@@ -151,6 +153,11 @@ def _against(figure: str, value: float, bound: float, bound_text: str, margin: f
     return ""
 
 
+def _shortfall_note(summary: dict) -> str:
+    share = summary["start_shortfall"]
+    return "shortfall –" if share is None else f"shortfall {share:.2f}"
+
+
 def _cells(summary: dict) -> str:
     errors = " | ".join(f"{summary[key]:.3f}" for key in ERRORS)
     torque = f"{summary['torque_p99_max']:.2f} | {summary['torque_sat_max']:.1%}"
@@ -173,7 +180,7 @@ def report(
         if not rows:
             continue
         for label, summary in rows:
-            note = f"shortfall {summary['start_shortfall']:.2f}" if condition == STARTS else ""
+            note = _shortfall_note(summary) if condition == STARTS else ""
             lines.append(f"| {condition} | {label} | {_cells(summary)} | {note} |")
         worst, missed = judge(rows, bounds, condition, margin)
         ok &= not missed
