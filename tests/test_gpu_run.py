@@ -70,11 +70,15 @@ def test_tiny_gpu_paper_packs_each_started_run_without_trainer_state(paper_run):
     assert summary["packed"] and all(f"paper_{name}.tgz" in files for name in summary["packed"])
     log = (out / "paper.log").read_text()
     assert "stopped at the deadline" in log or "not started, out of time" in log
-    name = summary["packed"][0]
-    with tarfile.open(out / f"paper_{name}.tgz") as tar:
-        names = tar.getnames()
-    assert name in names and f"{name}.log" in names, names  # the run dir and its log
-    assert not any("/state" in n for n in names)
+    started = sorted(p.stem for p in (directory / "runs").glob("*.log"))  # the runner's logs
+    assert sorted(summary["packed"]) == started, (summary["packed"], started)
+    for name in summary["packed"]:
+        with tarfile.open(out / f"paper_{name}.tgz") as tar:
+            names = tar.getnames()
+        # Its log always; its run dir where it got that far (a loaded machine may stop the
+        # first run at the 10 s deadline before it writes one).
+        assert f"{name}.log" in names and (name in names) == (directory / "runs" / name).is_dir()
+        assert not any("/state" in n for n in names), names
 
 
 def test_tiny_gpu_run_writes_at_most_eight_flat_files(gpu_run):

@@ -7,8 +7,9 @@
 # the CPU) all at once on the one GPU, through the experiments runner
 # (python -m quadjax.experiments train --scale full), under a deadline (GPU_PAPER_DEADLINE_S, 480 s)
 # at which unfinished runs checkpoint and stop (exit 1 then, as the runner's). Then packs each
-# run: config, summary, metrics, provenance, its log and every checkpoint's policy (no trainer
-# state: the pack evaluates, it does not resume). OUT_DIR gets 8 files, none in subfolders:
+# started run: its log, and its run dir where it got that far (config, summary, metrics,
+# provenance and every checkpoint's policy; no trainer state: the pack evaluates, it does not
+# resume); a run stopped before it wrote its run dir ships its log alone, which says how far it got. OUT_DIR gets 8 files, none in subfolders:
 # card.txt, paper.log, summary.json and paper_<run>.tgz for each run. Evaluate on the CPU: unpack
 # them into a runs directory, then
 #   python -m quadjax.experiments all --no-train --scale full --extra-runs nodr adam_lr3e-3 \
@@ -34,9 +35,12 @@ rc=$?
 cat "$out/paper.log"
 packed=()
 for name in adam sgd quadratic nodr adam_lr3e-3; do
-  [ -d "$runs/$name" ] || continue
+  members=()
+  [ -d "$runs/$name" ] && members+=("$name")
+  [ -f "$runs/$name.log" ] && members+=("$name.log")
+  ((${#members[@]})) || continue  # never started
   tar czf "$out/paper_$name.tgz" --exclude=state --exclude='events.out*' -C "$runs" \
-    "$name" $([ -f "$runs/$name.log" ] && echo "$name.log") && packed+=("\"$name\"")
+    "${members[@]}" && packed+=("\"$name\"")
 done
 printf '{"commit": "%s", "card": "%s", "scale": "%s", "rc": %d, "wall_s": %d, "deadline_s": %d, "packed": [%s]}\n' \
   "$QUADJAX_COMMIT" "$(sed -n 3p "$out/card.txt" | tr -d '"')" "$scale" "$rc" \
