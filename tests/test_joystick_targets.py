@@ -261,6 +261,22 @@ def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_s
     assert max(_drift_per_seed(table, "14 kg payload, 20 courses").values()) == 0.024
 
 
+def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
+    """docs/joystick.md "The standing penalty at 2.0, the stand-still penalty, and starting from a
+    stand": two seeds of ``joystick`` trained again give the committed course figures of
+    ``joystick_zero30`` to the last digit, and back up from a stand hardly at all."""
+    fresh = ROOT / "docs/results/joystick_cpu_starts"
+    committed = ROOT / "docs/results/joystick_zero30"
+    for seed in (0, 1):
+        new, old = (json.loads((d / f"course_seed{seed}.json").read_text())["tracking"]["summary"]
+                    for d in (fresh, committed))  # fmt: skip
+        shared = [key for key in old if key != "segments"]  # the eval has figures since
+        assert len(shared) > 20 and all(new[key] == old[key] for key in shared), seed
+    table, ok = jt.report([fresh], "cpu")
+    assert not ok and "start_shortfall 0.97 > 0.5" in _worst(table)[jt.STARTS]
+    assert "| shortfall 0.81 |" in table
+
+
 # A stand-in for `python3 -m quadjax.eval RUN ... --json FILE`: records its arguments and writes
 # a result file with one summary, as the real evaluation does.
 FAKE_EVAL = """import json, sys
