@@ -13,6 +13,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 import joystick_targets as jt  # noqa: E402
 
+from quadjax.deploy import joystick  # noqa: E402
+
 GOOD = {"episodes": 2, "falls": 0, "rms_vx": 0.05, "rms_vy": 0.04, "rms_wz": 0.07,
         "stand_drift_m": 0.02, "cog_dev_in": 0.10}  # fmt: skip
 TORQUE = {"torque_p99_max": 0.6, "torque_sat_max": 0.001}  # the eval's gait summary
@@ -108,6 +110,7 @@ def test_a_command_stood_through_from_a_stand_misses_the_shortfall(tmp_path, cap
     fell = _segment((0, 0.25, 0), 0.25, reached=False)
     _write_starts(tmp_path, 1, stand, _segment((-0.3, 0, 0), -0.3), fell)
     assert jt.start_shortfall([{"segments": [stand]}]) is None  # nothing asked to move
+    assert jt._AXES == joystick.BIAS_KEYS  # the eval's names, kept without importing quadjax
     table, ok = jt.report([tmp_path], "gpu")
     assert "| starts from a stand | 0 | 0 / 2 |" in table and "| shortfall 0.25 |" in table
     assert "| shortfall 1.00 |" in table  # seed 1 stood through −0.3 m/s (the fall not counted)

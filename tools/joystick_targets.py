@@ -62,7 +62,7 @@ CONDITIONS = (
 )
 STARTS, STARTS_FILES = CONDITIONS[-1]
 START_SHORTFALL = 0.5  # at most half of a command not followed, on its axis (the starts schedule)
-_AXES = ("bias_vx", "bias_vy", "bias_wz")
+_AXES = ("bias_vx", "bias_vy", "bias_wz")  # the eval's joystick.BIAS_KEYS (no quadjax import here)
 TABLE2_SURVIVAL = 0.95
 TORQUE = ("torque_p99_max", "torque_sat_max")  # the eval's gait summary, shares of the limit
 SATURATION = 0.01  # at most this share of steps at the limit on every joint, nominal

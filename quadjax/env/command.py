@@ -46,15 +46,14 @@ def sample(key: jax.Array, config: CommandConfig) -> jax.Array:
     key_zero, key_value = jax.random.split(key)
     low = jnp.asarray([config.vx_range[0], config.vy_range[0], config.wz_range[0]], jnp.float32)
     high = jnp.asarray([config.vx_range[1], config.vy_range[1], config.wz_range[1]], jnp.float32)
-    if config.axis_share:  # its own key only when on, so the draws without it are unchanged
-        key_value, key_axis = jax.random.split(key_value)
-    value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
     u = jax.random.uniform(key_zero, ())
     keep = jnp.ones(COMMAND_SIZE)  # which components a draw keeps; the narrowest share wins
-    if config.axis_share:
+    if config.axis_share:  # its own key only when on, so the draws without it are unchanged
+        key_value, key_axis = jax.random.split(key_value)
         axis = jax.random.randint(key_axis, (), 0, COMMAND_SIZE)
         along = u < config.zero_share + config.turn_share + config.axis_share
         keep = jnp.where(along, jax.nn.one_hot(axis, COMMAND_SIZE), keep)
+    value = jax.random.uniform(key_value, (COMMAND_SIZE,), minval=low, maxval=high)
     if config.turn_share:  # below zero_share the zero command wins anyway
         turn = u < config.zero_share + config.turn_share
         keep = jnp.where(turn, jnp.asarray([0.0, 0.0, 1.0]), keep)
