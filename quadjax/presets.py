@@ -126,12 +126,20 @@ def joystick() -> RunConfig:
 
 def joystick_gpu() -> RunConfig:
     """The ``gpu`` preset (4096 envs, its margins and σ's falling bound) with velocity commands
-    (``joystick_env``), 30 % zero commands and the standing penalty at 0.5 (the drift while
-    told to stand), 45 M steps (550 iterations): three seeds in 7 min 15 s on one H200
-    (docs/joystick.md)."""
+    (``joystick_env``) for 49.2 M steps (600 iterations): 30 % zero commands and the standing
+    penalty at 1.0 (the drift while told to stand), a fifth of the draws along one axis only
+    (``axis_share``, the slow commands of one axis), the yaw-tracking weight at 1.0 and the CoG
+    term aimed 0.1″ below the home height (``cog_aim_in``; docs/joystick.md "Aiming the CoG term
+    lower"): three seeds in 8 min 39 s on one H100 (docs/joystick.md "The progress term and the
+    axis share")."""
     config = gpu()
-    env = joystick_env(config.env, zero_share=0.3, standing_weight=0.5)
-    ppo = dataclasses.replace(config.ppo, total_steps=45_056_000)
+    base = dataclasses.replace(
+        config.env, reward=dataclasses.replace(config.env.reward, cog_aim_in=-0.1)
+    )
+    env = joystick_env(
+        base, zero_share=0.3, standing_weight=1.0, axis_share=0.2, angular_weight=1.0
+    )
+    ppo = dataclasses.replace(config.ppo, total_steps=49_152_000)
     return dataclasses.replace(config, env=env, ppo=ppo)
 
 

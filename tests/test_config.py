@@ -34,7 +34,7 @@ def test_paper_preset_is_the_papers_protocol():
     # noise" and "The gpu preset", docs/joystick.md).
     jg = preset("joystick-gpu").ppo
     assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.1)
-    assert (jg.num_envs, jg.std_max_final, jg.total_steps) == (4096, 0.1, 45_056_000)
+    assert (jg.num_envs, jg.std_max_final, jg.total_steps) == (4096, 0.1, 49_152_000)
     assert j.total_steps == 2_519_040
 
 

@@ -212,6 +212,11 @@ def test_joystick_presets_track_commands_without_the_walker_terms_that_fight_the
     assert cpu.randomize.enabled and cpu.randomize.ground_friction_range == (0.4, 1.2)  # Table 2
     assert cpu.command.progress_weight == 0.5 and cpu.command.linear_sigma == 0.5
     assert cpu.command.zero_share == gpu.command.zero_share == 0.3
-    assert gpu.command.standing_weight == 0.5 and cpu.command.standing_weight == 0.0
+    assert gpu.command.standing_weight == 1.0 and cpu.command.standing_weight == 0.0
+    # joystick-gpu: the one-axis share, the yaw weight and the CoG aim (docs/joystick.md "The
+    # progress term and the axis share"); the CPU preset has none of them.
+    assert (gpu.command.axis_share, gpu.command.angular_weight) == (0.2, 1.0)
+    assert gpu.reward.cog_aim_in == -0.1 and cpu.reward.cog_aim_in == 0.0
+    assert cpu.command.axis_share == 0.0 and cpu.command.angular_weight == 0.5
     assert preset("joystick-gpu").ppo.num_envs == 4096
     assert not preset("paper").env.command.enabled and not preset("cpu").env.command.enabled

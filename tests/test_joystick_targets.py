@@ -144,7 +144,8 @@ def test_the_torque_headroom_is_shown_everywhere_and_held_at_nominal(tmp_path):
 
 
 def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
-    """docs/joystick.md "Where the presets stand": of the preset's worst seeds, only ω_z at 40 ms
+    """docs/joystick.md "Where the presets stand": of the former preset's (the standing penalty
+    at 0.5, 45 M steps) worst seeds, only ω_z at 40 ms
     (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss on
     the course; from a stand, every seed stands through one of the ``starts`` commands."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_stand"], "gpu")
@@ -262,6 +263,33 @@ def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_s
                                       jt.STARTS}  # fmt: skip
     assert "rms_vx 0.1723 > 0.1" in missed["ground friction 0.35"]
     assert max(_drift_per_seed(table, "14 kg payload, 20 courses").values()) == 0.024
+
+
+def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course():
+    """docs/joystick.md "The progress term and the axis share": the ``joystick-gpu`` preset's
+    three seeds (the axis share 0.2 beside the standing penalty at 1.0) keep ≥ 21 % of every
+    bound of the course, the drift ≤ 0.030 m everywhere; from a stand seed 0 moves off for every
+    command and seeds 1–2 stand through one or two slow ones. The progress term instead, six
+    seeds: the drift past its bound on the weak and the loaded robot, five stand through one."""
+    base = ROOT / "docs/results/joystick_gpu_aim_axis"
+    assert json.loads((base / "config.json").read_text())["env"]["command"]["axis_share"] == 0.2
+    table, ok = jt.report([base], "gpu", margin=0.1)
+    worst = _worst(table)
+    spare = [_verdict(row) for name, row in worst.items() if name != jt.STARTS]
+    assert _courses_met(table) and min(int(v.split("(")[1].split("%")[0]) for v in spare) == 21
+    assert max(float(row.split(" | ")[6]) for row in worst.values()) == 0.030  # the drift, m
+    assert not ok and "start_shortfall 1.00 > 0.5" in worst[jt.STARTS]
+    assert "| shortfall 0.36 |" in table and "| shortfall 0.99 |" in table
+    # docs/joystick.md names seed 0 for users: every condition with 25 % to spare, starts too.
+    for condition, pattern in jt.CONDITIONS:
+        rows = [row for row in jt.read_condition([base], pattern) if row[0] == 0]
+        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
+    prog = ROOT / "docs/results/joystick_gpu_aim_prog"
+    table, ok = jt.report([prog, prog / "seed1"], "gpu", margin=0.1)
+    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    assert not ok and "stand_drift_m 0.0574 > 0.05" in missed["14 kg payload"]
+    assert "start_shortfall 0.99 > 0.5" in missed[jt.STARTS]
+    assert table.count("| shortfall 0.9") == 5 and "| shortfall 0.46 |" in table
 
 
 def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
