@@ -129,8 +129,8 @@ def joystick_gpu() -> RunConfig:
     (``joystick_env``) for 49.2 M steps (600 iterations): 30 % zero commands and the standing
     penalty at 1.0 (the drift while told to stand), a fifth of the draws along one axis only
     (``axis_share``, the slow commands of one axis), the yaw-tracking weight at 1.0 and the CoG
-    term aimed 0.1″ below the home height (``cog_aim_in``; docs/joystick.md "Aiming the CoG term
-    lower"): three seeds in 8 min 39 s on one H100 (docs/joystick.md "The progress term and the
+    term aimed 0.1″ below the standing height (``cog_aim_in``; docs/joystick.md "Aiming the CoG
+    term lower"): three seeds in 8 min 39 s on one H100 (docs/joystick.md "The progress term and the
     axis share")."""
     config = gpu()
     base = dataclasses.replace(
