@@ -78,6 +78,19 @@ def test_the_starts_schedule_asks_every_command_from_a_stand():
     assert all(s.seconds > 2 * joystick.SETTLE_S for s in starts)
 
 
+def test_the_ladder_asks_each_direction_from_a_stand_at_rising_speeds():
+    ladder = joystick.parse_schedule("ladder")
+    commands = [s.command for s in ladder]
+    assert commands[0::2] == [(0.0, 0.0, 0.0)] * 29 and len(commands) == 57
+    moving = commands[1::2]
+    assert all(sum(c != 0 for c in command) == 1 for command in moving)  # one axis each
+    for axis, speeds in ((0, [0.1, 0.2, 0.3, 0.4, 0.5]), (1, [0.1, 0.2, 0.3, 0.4, 0.5]),
+                         (2, [0.2, 0.4, 0.6, 0.8])):  # fmt: skip
+        values = [c[axis] for c in moving if c[axis]]
+        assert values == [sign * v for v in speeds for sign in (1, -1)]  # slow first, both ways
+    assert {s.seconds for s in ladder} == {3.0} and sum(s.seconds for s in ladder) == 171.0
+
+
 @pytest.mark.parametrize(
     "text",
     ["[]", "{}", "[[1, 0, 0]]", "[[0, 1, 0, 0]]", "[[-1, 1, 0, 0]]", '[[1, "a", 0, 0]]',

@@ -11,6 +11,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
+import joystick_band as jb  # noqa: E402
 import joystick_targets as jt  # noqa: E402
 
 from quadjax.deploy import joystick  # noqa: E402
@@ -342,10 +343,10 @@ def test_the_eval_script_writes_what_the_targets_tool_reads(tmp_path):
     calls = [
         json.loads(line) for line in (tmp_path / "fake_eval.py.calls").read_text().splitlines()
     ]
-    assert len(calls) == 20 and all(c[:4] == ["RUN", "--seed-index", c[2], "--command-schedule"]
+    assert len(calls) == 22 and all(c[:4] == ["RUN", "--seed-index", c[2], "--command-schedule"]
                                     for c in calls)  # fmt: skip
     schedules = [c[4] for c in calls]
-    assert schedules == (["course"] * 9 + ["starts"]) * 2
+    assert schedules == (["course"] * 9 + ["starts", "ladder"]) * 2
     latency20 = [
         c for c in calls if "--latency-steps" in c and c[c.index("--episodes") + 1] == "20"
     ]
@@ -354,6 +355,8 @@ def test_the_eval_script_writes_what_the_targets_tool_reads(tmp_path):
     assert ok and table.count("**worst**") == len(jt.CONDITIONS)  # every condition, both seeds
     assert "| latency 40 ms, 20 courses | 2 | 0 / 20 |" in table
     assert "| starts from a stand | 2 | 0 / 2 |" in table and "shortfall 0.20 |" in table
+    band = jb.report(sorted(out.glob("ladder_seed*.json")))  # tools/joystick_band.py reads them
+    assert band.count("| 0.3 | – | – | – | – | – |") == 3  # each seed's +v_x 0.3, and the worst
     proc = subprocess.run(["bash", script, "RUN", str(out)], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
     assert proc.returncode == 2 and "usage" in proc.stderr

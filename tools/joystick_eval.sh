@@ -6,8 +6,10 @@
 # writes into OUT, per seed S: course_seedS.json (nominal, 2 courses), course_table2_seedS.json
 # (Table 2 physics, 20), envelope/{strength075,payload14,latency2,friction035}_seedS.json (the
 # walker envelope's corners, 4 each) and envelope20/{payload14,latency2,friction035}_seedS.json
-# (20 each) and starts_seedS.json (the `starts` schedule, every command from a stand, nominal, 2),
-# each with its PNG and log. Then: python tools/joystick_targets.py OUT.
+# (20 each), starts_seedS.json (the `starts` schedule, every command from a stand, nominal, 2)
+# and ladder_seedS.json (the `ladder` schedule, the dead band's width, nominal, 2), each with its
+# PNG and log. Then: python tools/joystick_targets.py OUT and python tools/joystick_band.py
+# OUT/ladder_seed*.json.
 # QUADJAX_EVAL_QUICK=1 runs one course per condition (a check of the plumbing, not a result);
 # JOYSTICK_EVAL_ARGS adds flags to every evaluation (e.g. --ground-reference).
 set -euo pipefail
@@ -36,5 +38,6 @@ for s in "$@"; do
   ev "envelope20/latency2_seed$s.json" 20 --latency-steps 2
   ev "envelope20/friction035_seed$s.json" 20 --friction 0.35
   schedule=starts ev "starts_seed$s.json" 2
+  schedule=ladder ev "ladder_seed$s.json" 2
   echo "seed $s: done ($out)"
 done

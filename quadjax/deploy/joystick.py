@@ -92,11 +92,31 @@ COURSES: dict[str, tuple[Segment, ...]] = {
             for segment in (Segment(3.0, command), Segment(3.0, (0.0, 0.0, 0.0)))
         ),
     ),
+    "ladder": (
+        Segment(3.0, (0.0, 0.0, 0.0)),  # stand
+        *(
+            segment
+            for axis, steps in (
+                (0, (0.1, 0.2, 0.3, 0.4, 0.5)),
+                (1, (0.1, 0.2, 0.3, 0.4, 0.5)),
+                (2, (0.2, 0.4, 0.6, 0.8)),
+            )
+            for step in steps
+            for sign in (1.0, -1.0)
+            for segment in (
+                Segment(3.0, tuple(sign * step if i == axis else 0.0 for i in range(3))),
+                Segment(3.0, (0.0, 0.0, 0.0)),
+            )
+        ),
+    ),
 }
 """Built-in schedules by name (``--command-schedule course``). ``course`` is the issue's course
 (each command from the last one's motion but the first); ``starts`` asks every command from a
 stand: slow ones on each axis and the ends of the v_x range, each followed by a stand, so that a
-policy which stands through a small command (a dead band about the zero command) shows."""
+policy which stands through a small command (a dead band about the zero command) shows;
+``ladder`` (171 s) measures that band's width: from a stand, each axis both ways at rising
+speeds (v_x and v_y 0.1 … 0.5 m/s, ω_z 0.2 … 0.8 rad/s), each followed by a stand
+(``tools/joystick_band.py`` reads where each direction moves off)."""
 
 
 def parse_command(text: str) -> tuple[float, float, float]:
