@@ -24,7 +24,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from joystick_targets import _AXES, START_SHORTFALL, TargetsError
+from joystick_targets import START_SHORTFALL, TargetsError, segment_shortfalls
 
 DIRECTIONS = ("+v_x", "−v_x", "+v_y", "−v_y", "+ω_z", "−ω_z")
 
@@ -33,18 +33,12 @@ def shortfalls(result: dict) -> dict[int, dict[float, float]]:
     """Per direction (an index of ``DIRECTIONS``), the shortfall at each commanded speed: the
     largest over the episodes of the reached one-axis segments."""
     out: dict[int, dict[float, float]] = {}
-    for episode in result["tracking"]["episodes"]:
-        for segment in episode["segments"]:
-            command = segment["command"]
-            moving = [i for i in range(3) if command[i]]
-            if len(moving) != 1 or not segment["reached"] or segment[_AXES[moving[0]]] is None:
-                continue
-            axis = moving[0]
-            direction = 2 * axis + (command[axis] < 0)
-            speed = abs(command[axis])
-            share = segment[_AXES[axis]] / command[axis]
-            by_speed = out.setdefault(direction, {})
-            by_speed[speed] = max(by_speed.get(speed, -float("inf")), share)
+    for command, axis, share in segment_shortfalls(result["tracking"]["episodes"]):
+        if sum(1 for c in command if c) != 1:
+            continue  # a command on two axes moves no one direction
+        by_speed = out.setdefault(2 * axis + (command[axis] < 0), {})
+        speed = abs(command[axis])
+        by_speed[speed] = max(by_speed.get(speed, -float("inf")), share)
     return out
 
 

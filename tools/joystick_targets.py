@@ -38,7 +38,7 @@ import json
 import re
 import sys
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 ERRORS = ("rms_vx", "rms_vy", "rms_wz", "stand_drift_m", "cog_dev_in")
@@ -99,18 +99,21 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
     return out
 
 
-def start_shortfall(episodes: Sequence[dict]) -> float | None:
-    """The largest share of a command not followed over the reached moving segments of the
-    episodes: mean(v_cmd − v) / v_cmd on the command's largest axis (the segment's ``bias_*``);
-    0 on the command, 1 standing through it; None without moving segments."""
-    shares = []
+def segment_shortfalls(episodes: Sequence[dict]) -> Iterator[tuple[Sequence[float], int, float]]:
+    """``(command, axis, shortfall)`` for each reached moving segment of the episodes: the share
+    of the command not followed, mean(v_cmd − v) / v_cmd on the command's largest axis (the
+    segment's ``bias_*``); 0 on the command, 1 standing through it."""
     for episode in episodes:
         for segment in episode["segments"]:
             command = segment["command"]
             axis = max(range(3), key=lambda i: abs(command[i]))
             if command[axis] and segment["reached"] and segment[_AXES[axis]] is not None:
-                shares.append(segment[_AXES[axis]] / command[axis])
-    return max(shares) if shares else None
+                yield command, axis, segment[_AXES[axis]] / command[axis]
+
+
+def start_shortfall(episodes: Sequence[dict]) -> float | None:
+    """The largest shortfall over the episodes' moving segments; None without any."""
+    return max((share for _, _, share in segment_shortfalls(episodes)), default=None)
 
 
 def judge(
