@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -65,6 +65,12 @@ class Segment(NamedTuple):
     """(v_x m/s, v_y m/s, ω_z rad/s), heading frame."""
 
 
+def _each_from_a_stand(commands: Iterable[tuple[float, float, float]]) -> tuple[Segment, ...]:
+    """A 3 s stand, then each command for 3 s followed by a 3 s stand."""
+    stand = Segment(3.0, (0.0, 0.0, 0.0))
+    return (stand, *(segment for command in commands for segment in (Segment(3.0, command), stand)))
+
+
 COURSES: dict[str, tuple[Segment, ...]] = {
     "course": (
         Segment(2.0, (0.0, 0.0, 0.0)),  # stand
@@ -75,39 +81,27 @@ COURSES: dict[str, tuple[Segment, ...]] = {
         Segment(3.0, (-0.5, 0.0, 0.0)),  # back up
         Segment(5.0, (0.0, 0.0, 0.0)),  # stop
     ),
-    "starts": (
-        Segment(3.0, (0.0, 0.0, 0.0)),  # stand
-        *(
-            segment
-            for command in (
-                (0.3, 0.0, 0.0),  # walk off slowly
-                (-0.3, 0.0, 0.0),  # back off slowly
-                (1.5, 0.0, 0.0),  # the forward range's end
-                (-0.6, 0.0, 0.0),  # the backward range's end
-                (0.0, 0.25, 0.0),  # side-step left, slowly
-                (0.0, -0.25, 0.0),  # side-step right, slowly
-                (0.0, 0.0, 0.4),  # turn left, slowly
-                (0.0, 0.0, -0.4),  # turn right, slowly
-            )
-            for segment in (Segment(3.0, command), Segment(3.0, (0.0, 0.0, 0.0)))
-        ),
+    "starts": _each_from_a_stand(
+        (
+            (0.3, 0.0, 0.0),  # walk off slowly
+            (-0.3, 0.0, 0.0),  # back off slowly
+            (1.5, 0.0, 0.0),  # the forward range's end
+            (-0.6, 0.0, 0.0),  # the backward range's end
+            (0.0, 0.25, 0.0),  # side-step left, slowly
+            (0.0, -0.25, 0.0),  # side-step right, slowly
+            (0.0, 0.0, 0.4),  # turn left, slowly
+            (0.0, 0.0, -0.4),  # turn right, slowly
+        )
     ),
-    "ladder": (
-        Segment(3.0, (0.0, 0.0, 0.0)),  # stand
-        *(
-            segment
-            for axis, steps in (
-                (0, (0.1, 0.2, 0.3, 0.4, 0.5)),
-                (1, (0.1, 0.2, 0.3, 0.4, 0.5)),
-                (2, (0.2, 0.4, 0.6, 0.8)),
-            )
-            for step in steps
-            for sign in (1.0, -1.0)
-            for segment in (
-                Segment(3.0, tuple(sign * step if i == axis else 0.0 for i in range(3))),
-                Segment(3.0, (0.0, 0.0, 0.0)),
-            )
-        ),
+    "ladder": _each_from_a_stand(
+        tuple(sign * step if i == axis else 0.0 for i in range(3))
+        for axis, steps in (
+            (0, (0.1, 0.2, 0.3, 0.4, 0.5)),
+            (1, (0.1, 0.2, 0.3, 0.4, 0.5)),
+            (2, (0.2, 0.4, 0.6, 0.8)),
+        )
+        for step in steps
+        for sign in (1.0, -1.0)
     ),
 }
 """Built-in schedules by name (``--command-schedule course``). ``course`` is the issue's course
