@@ -18,13 +18,12 @@ Exit code 0; 2 with one line for a file without per-episode segments.
 from __future__ import annotations
 
 import argparse
-import gzip
 import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from joystick_targets import START_SHORTFALL, TargetsError, segment_shortfalls
+from joystick_targets import START_SHORTFALL, TargetsError, load, segment_shortfalls
 
 DIRECTIONS = ("+v_x", "−v_x", "+v_y", "−v_y", "+ω_z", "−ω_z")
 
@@ -52,6 +51,13 @@ def moves_off(by_speed: dict[float, float]) -> float | None:
     return None
 
 
+def _band(by_speed: dict[float, float]) -> tuple[float, float]:
+    """Orders a column's rows by how wide their band is: the speed they move off at, a row that
+    does not (``inf``) above all, and of those the one whose fastest command is the slowest."""
+    speed = moves_off(by_speed)
+    return (float("inf"), -max(by_speed)) if speed is None else (speed, 0.0)
+
+
 def _cell(by_speed: dict[float, float] | None) -> str:
     if not by_speed:
         return "–"
@@ -60,8 +66,7 @@ def _cell(by_speed: dict[float, float] | None) -> str:
 
 
 def read(path: Path) -> dict:
-    text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
-    result = json.loads(text)
+    result = load(path)
     if "episodes" not in result.get("tracking", {}):
         raise TargetsError(f"{path}: no per-episode segments (not a joystick schedule result?)")
     return result
@@ -73,16 +78,8 @@ def report(paths: Sequence[Path], detail: bool = False) -> str:
     lines = ["| result | " + " | ".join(DIRECTIONS) + " |", "|---" * (len(DIRECTIONS) + 1) + "|"]
     for path, table in rows:
         lines.append(f"| {path} | " + " | ".join(_cell(table.get(d)) for d in range(6)) + " |")
-    worst = []
-    for d in range(6):
-        cells = [(moves_off(t[d]), max(t[d])) for _, t in rows if t.get(d)]
-        if not cells:
-            worst.append("–")
-        elif any(speed is None for speed, _ in cells):
-            worst.append(f"> {min(top for speed, top in cells if speed is None):g}")
-        else:
-            worst.append(f"{max(speed for speed, _ in cells):g}")
-    lines.append("| **worst** | " + " | ".join(worst) + " |")
+    worst = [max((t[d] for _, t in rows if t.get(d)), key=_band, default=None) for d in range(6)]
+    lines.append("| **worst** | " + " | ".join(_cell(w) for w in worst) + " |")
     if detail:
         lines += ["", "| result | direction | shortfall by speed |", "|---|---|---|"]
         for path, table in rows:

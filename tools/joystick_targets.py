@@ -73,6 +73,12 @@ class TargetsError(ValueError):
     """A folder without result files or a bad argument (exit 2)."""
 
 
+def load(path: Path) -> dict:
+    """A result file's JSON, gzipped (``.gz``) or not."""
+    text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
+    return json.loads(text)
+
+
 def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dict]]:
     """``(label, tracking summary)`` per result file of ``pattern`` in ``folders`` (label: the
     seed index, prefixed by the folder's name where several folders are given)."""
@@ -84,8 +90,7 @@ def read_condition(folders: Sequence[Path], pattern: str) -> list[tuple[str, dic
         if twice := sorted(str(p) for seed, p in seeds if count[seed] > 1):
             raise TargetsError(f"one seed in two files: {', '.join(twice)}")
         for seed, path in seeds:
-            text = gzip.decompress(path.read_bytes()) if path.suffix == ".gz" else path.read_text()
-            result = json.loads(text)
+            result = load(path)
             summary = {**result["tracking"]["summary"],
                        **{key: result.get("summary", {}).get(key) for key in TORQUE}}  # fmt: skip
             keys = (*ERRORS, "falls", "episodes", *TORQUE)
