@@ -11,18 +11,11 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 import joystick_band as jb  # noqa: E402
-
-
-def _segment(command, bias, reached=True):
-    axis = next(i for i in range(3) if command[i])
-    biases = {key: 0.0 for key in ("bias_vx", "bias_vy", "bias_wz")}
-    biases[("bias_vx", "bias_vy", "bias_wz")[axis]] = bias
-    return {"command": list(command), "reached": reached, **biases}
+from test_joystick_targets import _segment  # noqa: E402  (a one-axis starts segment)
 
 
 def _write(path: Path, episodes) -> Path:
-    stand = {"command": [0.0, 0.0, 0.0], "reached": True, "bias_vx": 0.0, "bias_vy": 0.0,
-             "bias_wz": 0.0}  # fmt: skip
+    stand = _segment((0.0, 0.0, 0.0), 0.0)
     tracking = {"episodes": [{"segments": [stand, *segments]} for segments in episodes]}
     path.write_text(json.dumps({"tracking": tracking}))
     return path
