@@ -61,7 +61,9 @@ def test_the_committed_ladders_show_the_band_docs_name():
     0.6 m/s, its seed 0 moves off at 0.4 or less in every direction, and so do the σ-annealed
     seeds."""
     results = ROOT / "docs/results"
-    table = jb.report(sorted(results.glob("joystick_gpu_*/ladder_seed*.json.gz")), detail=True)
+    named = ("aim_axis", "aim_stand", "anneal", "stand")  # the section's table, no later folder
+    files = sorted(p for n in named for p in results.glob(f"joystick_gpu_{n}/ladder_seed*.json.gz"))
+    table = jb.report(files, detail=True)
     rows = {line.split(" | ")[0][2:]: line.split(" | ")[1:] for line in table.splitlines()[2:14]}
     assert len(rows) == 12
     axis = "docs/results/joystick_gpu_aim_axis/ladder_seed"
@@ -70,6 +72,6 @@ def test_the_committed_ladders_show_the_band_docs_name():
     anneal = [v for k, v in rows.items() if "anneal" in k]
     assert len(anneal) == 3 and max(float(c.strip(" |")) for v in anneal for c in v) == 0.4
     assert "| **worst** | 0.4 | > 0.5 | 0.4 | 0.3 | 0.6 | 0.6 |" in table
-    tables = [jb.shortfalls(jb.read(p)) for p in results.glob("joystick_gpu_*/ladder_seed*.gz")]
+    tables = [jb.shortfalls(jb.read(p)) for p in files]
     slowest = [t[d][0.1] for t in tables for d in range(4)]  # each linear direction at 0.1 m/s
     assert len(slowest) == 12 * 4 and sum(v > 0.5 for v in slowest) == 44

@@ -293,6 +293,36 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
     assert table.count("| shortfall 0.9") == 5 and "| shortfall 0.46 |" in table
 
 
+def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them():
+    """docs/joystick.md "The preset's next six seeds, and the axis share at 0.4": over the preset's
+    nine seeds every bound of the course holds but the drift while standing, which two seeds
+    miss (seed 2 of ``--seed 1`` and of ``--seed 2``); four of nine stand through a slow command
+    from a stand. The axis share at 0.4 misses v_y on the nominal course and the loaded drift."""
+    base = ROOT / "docs/results/joystick_gpu_aim_axis"
+    folders = [base, base / "seed1", base / "seed2"]
+    for folder, seed in zip(folders, (0, 1, 2), strict=True):
+        config = json.loads((folder / "config.json").read_text())
+        assert config["loop"]["seed"] == seed and config["env"]["command"]["axis_share"] == 0.2
+    table, ok = jt.report(folders, "gpu")
+    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    assert not ok and all("stand_drift_m" in v for k, v in missed.items() if k != jt.STARTS)
+    assert "stand_drift_m 0.0849 > 0.05" in missed["14 kg payload"]
+    conditions = [condition for condition, _ in jt.CONDITIONS if condition != jt.STARTS]
+    drifts = [_drift_per_seed(table, condition) for condition in conditions]
+    over = {seed for d in drifts for seed, drift in d.items() if drift > 0.05}
+    assert over == {"seed1/2", "seed2/2"}
+    shortfalls = [float(line.split("| shortfall ")[1].split(" ")[0])
+                  for line in table.splitlines() if "| shortfall " in line]  # fmt: skip
+    assert len(shortfalls) == 9 and sum(v > 0.5 for v in shortfalls) == 4
+    # the nine-seed table committed beside them is this one, at 10 % margin
+    nine = (base / "targets_nine_seeds.md").read_text()
+    assert nine.strip() == jt.report(folders, "gpu", margin=0.1)[0].strip()
+    table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim_axis04"], "gpu")
+    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met" not in row}
+    assert not ok and "rms_vy 0.0760 > 0.075" in missed["nominal"]
+    assert "stand_drift_m 0.0514 > 0.05" in missed["14 kg payload"]
+
+
 def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
     """docs/joystick.md "The standing penalty at 2.0, the stand-still penalty, and starting from a
     stand": two seeds of ``joystick`` trained again give the committed course figures of

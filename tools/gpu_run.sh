@@ -18,7 +18,9 @@
 # --tiny shrinks every step to seconds of work (CPU test: tests/test_gpu_run.py); GPU_RUN_SKIP
 # (e.g. "bench ablation joystick scaling") leaves steps out, GPU_RUN_VARIANTS names the
 # ablation's variants (default: all), GPU_RUN_BUDGET_S sets the whole deadline (540 s),
-# GPU_RUN_DEADLINES and GPU_RUN_SCALING (below) the steps' deadlines and the scaling rows;
+# GPU_RUN_DEADLINES and GPU_RUN_SCALING (below) the steps' deadlines and the scaling rows,
+# GPU_RUN_RESERVE_S the seconds of the budget kept after the trainings beside the gpu run, for
+# their logs and the pack (default 25; ≈ 9 s measured for three joystick-gpu seeds);
 # GPU_RUN_TRAIN_ARGS and GPU_RUN_JOYSTICK_ARGS (e.g. "--std-max-final 0.1") are appended to the
 # gpu and the joystick-gpu trainings' arguments (a candidate measured before it is a preset).
 set -uo pipefail
@@ -78,7 +80,8 @@ rm -rf "$run"
 mkdir -p "$run/ablation"
 variants=()
 left=$(( budget - ($(date +%s) - t0) ))
-abl_limit=$(( b < left - 40 ? b : left - 40 ))  # the deadline of every run beside the gpu run
+reserve=${GPU_RUN_RESERVE_S:-25}
+abl_limit=$(( b < left - reserve ? b : left - reserve ))  # the deadline of every run beside the gpu run
 # beside NAME TRAIN_ARGS...: one training in the background until abl_limit, packed as ablation/NAME.
 beside() {
   local name=$1; shift
