@@ -323,6 +323,27 @@ def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them(
     assert "stand_drift_m 0.0514 > 0.05" in missed["14 kg payload"]
 
 
+def test_the_committed_earlier_checkpoints_stand_within_the_bound_on_every_seed():
+    """docs/joystick.md "The preset's next six seeds, and the axis share at 0.4": at iterations
+    500 and 550 all nine seeds stand within the drift bound under 14 kg; the two that creep at
+    the end (seed 2 of ``--seed 1`` and of ``--seed 2``) start to only after 550."""
+    base = ROOT / "docs/results/joystick_gpu_aim_axis"
+    folders = {"seeds012": base, "seed1": base / "seed1", "seed2": base / "seed2"}
+    drift = {}
+    for name, folder in folders.items():
+        for seed in range(3):
+            final = jt.load(folder / f"envelope20/payload14_seed{seed}.json.gz")
+            row = [jt.load(base / f"earlier_checkpoints/{name}_seed{seed}_it{it}_payload14.json.gz")
+                   for it in (500, 550)] + [final]  # fmt: skip
+            assert [r["iteration"] for r in row[:2]] == [500, 550] and row[2]["iteration"] > 550
+            assert all(r["settings"]["seed_index"] == seed for r in row)
+            drift[name, seed] = [r["tracking"]["summary"]["stand_drift_m"] for r in row]
+    assert max(d for v in drift.values() for d in v[:2]) < 0.043  # the bound: 0.05
+    assert {k for k, v in drift.items() if v[2] > 0.05} == {("seed1", 2), ("seed2", 2)}
+    creeping = [v for k, v in drift.items() if k in {("seed1", 2), ("seed2", 2)}]
+    assert all(v[1] < 0.033 and v[2] > 0.067 for v in creeping)  # 550: ≤ 0.032 m; the end: ≥ 0.068
+
+
 def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
     """docs/joystick.md "The standing penalty at 2.0, the stand-still penalty, and starting from a
     stand": two seeds of ``joystick`` trained again give the committed course figures of

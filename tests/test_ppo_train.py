@@ -84,6 +84,33 @@ def test_sigma_bound_falls_over_the_run():
     np.testing.assert_allclose(got, want, rtol=1e-3)
 
 
+def test_linear_learning_rate_falls_to_zero_over_the_run():
+    """``lr_schedule="linear"``: the rate logged per iteration is the one its first update uses,
+    falling from ``learning_rate`` to 0 over the run's updates, and the steps taken shrink with
+    it (Adam's steps scale with the rate: the last iteration's parameter change is a fraction of
+    the constant schedule's)."""
+    config = dataclasses.replace(TINY, total_steps=4 * 32)  # 4 iterations × 2 epochs × 2 batches
+    assert config.num_updates == 16
+
+    def changes(schedule: str) -> tuple[np.ndarray, list[float]]:
+        trainer = make_train(PointMass(), dataclasses.replace(config, lr_schedule=schedule))
+        state = trainer.init(jax.random.PRNGKey(0))
+        rates, steps = [], []
+        for _ in range(2):  # two calls of two iterations
+            before = jax.tree.map(np.array, state.params)  # the iteration donates its state
+            state, metrics = trainer.iteration(state)
+            rates.extend(np.asarray(metrics["learning_rate"]).tolist())
+            moved = jax.tree.map(lambda a, b: jnp.abs(a - b).mean(), state.params, before)
+            steps.append(float(np.mean(jax.tree.leaves(moved))))
+        return np.asarray(rates), steps
+
+    rates, linear = changes("linear")
+    np.testing.assert_allclose(rates, [3e-4 * (1 - i * 4 / 16) for i in range(4)], rtol=1e-5)
+    _, constant = changes("constant")
+    # The second call's updates run at 1/2 … 1/16 of the rate (its mean: 1/4 of the constant).
+    assert linear[1] < 0.5 * constant[1] and linear[0] > 0.5 * constant[0]
+
+
 def test_nan_reward_is_flagged_non_finite():
     config = dataclasses.replace(TINY, iterations_per_call=3)
     trainer = make_train(PointMass(PointMassConfig(nan_after_steps=12)), config)
