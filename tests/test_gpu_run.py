@@ -105,6 +105,8 @@ def test_tiny_gpu_run_writes_at_most_eight_flat_files(gpu_run):
     card = (out / "card.txt").read_text()
     assert "no GPU" in card and summary["card"] == "no GPU"
     assert "wheels installed: none (mujoco importable)" in card  # nothing installed over the venv
+    # the suite's own compilation cache, kept; on a GPU host the checkout's .jax_cache/
+    assert f"compilation cache: {os.environ['JAX_COMPILATION_CACHE_DIR']}, " in card
 
 
 def test_card_names_the_tree_that_ran_even_under_an_older_git(tmp_path):

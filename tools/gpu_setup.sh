@@ -4,8 +4,9 @@
 # PYTHONUNBUFFERED and QUADJAX_COMMIT (kept if set, else the checkout's short HEAD, "+changes"
 # when the files differ from it), installs the carried wheels (tools/gpu_env.sh: .whl-lean/ if it
 # holds any, else .whl/, at the lock's versions) into /tmp/site when mujoco is not importable, puts
-# the project on PYTHONPATH, and writes and prints OUT_DIR/card.txt (date, commit and tree, card,
-# jax and mujoco versions, the wheel folder installed). Exits 2 without wheels or mujoco.
+# the project on PYTHONPATH, points JAX_COMPILATION_CACHE_DIR at .jax_cache/ unless set, and
+# writes and prints OUT_DIR/card.txt (date, commit and tree, card, jax and mujoco versions, the
+# wheel folder installed, the cache and how many files it held). Exits 2 without wheels or mujoco.
 # The tree is git's hash of the files that run (HEAD's tracked files as they are now, plus the
 # untracked ones git does not ignore): a copy of the checkout may carry an older .git, whose HEAD
 # then names the wrong commit; `git rev-parse COMMIT^{tree}` gives the same hash for the commit
@@ -26,6 +27,11 @@ if [ -z "${QUADJAX_COMMIT:-}" ]; then
     || QUADJAX_COMMIT="$QUADJAX_COMMIT+changes"
 fi
 export QUADJAX_COMMIT
+# A persistent compilation cache in the checkout (ignored by git, so it is neither in the tree
+# hash nor carried): a later call on the same warm machine loads what an earlier one compiled,
+# e.g. the same preset with another --seed. A cache already set (the test suite's) is kept.
+export JAX_COMPILATION_CACHE_DIR=${JAX_COMPILATION_CACHE_DIR:-$PWD/.jax_cache}
+cached=$(find "$JAX_COMPILATION_CACHE_DIR" -type f 2>/dev/null | wc -l)
 wheels="none (mujoco importable)"
 if ! python3 -c "import mujoco.mjx" 2>/dev/null; then
   . tools/gpu_env.sh || { echo "error: no wheels in .whl/ and no mujoco" >&2; exit 2; }
@@ -38,5 +44,6 @@ fi
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no GPU"
   python3 -c "import jax, mujoco; print('jax', jax.__version__, jax.devices(), 'mujoco', mujoco.__version__)" 2>&1 | grep -v "Failed to import"
   echo "wheels installed: $wheels"
+  echo "compilation cache: ${JAX_COMPILATION_CACHE_DIR#"$PWD"/}, $cached files at the start"
 } > "$out/card.txt"
 cat "$out/card.txt"
