@@ -296,8 +296,9 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
 def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them():
     """docs/joystick.md "The preset's next six seeds, and the axis share at 0.4": over the preset's
     nine seeds every bound of the course holds but the drift while standing, which two seeds
-    miss (seed 2 of ``--seed 1`` and of ``--seed 2``); four of nine stand through a slow command
-    from a stand. The axis share at 0.4 misses v_y on the nominal course and the loaded drift."""
+    miss (seed 2 of ``--seed 1`` and of ``--seed 2``); from a stand four of nine fall more than
+    half short of a slow command. The axis share at 0.4 misses v_y on the nominal course and the
+    loaded drift."""
     base = ROOT / "docs/results/joystick_gpu_aim_axis"
     folders = [base, base / "seed1", base / "seed2"]
     for folder, seed in zip(folders, (0, 1, 2), strict=True):

@@ -107,7 +107,7 @@ def test_linear_learning_rate_falls_to_zero_over_the_run():
     rates, linear = changes("linear")
     np.testing.assert_allclose(rates, [3e-4 * (1 - i * 4 / 16) for i in range(4)], rtol=1e-5)
     _, constant = changes("constant")
-    # The second call's updates run at 1/2 … 1/16 of the rate (its mean: 1/4 of the constant).
+    # The second call's updates run at 8/16 … 1/16 of the rate (mean 0.28), the first's at 0.78.
     assert linear[1] < 0.5 * constant[1] and linear[0] > 0.5 * constant[0]
 
 
