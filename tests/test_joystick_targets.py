@@ -41,9 +41,15 @@ def _verdict(row: str) -> str:
     return row.split(" | ")[-1]
 
 
+def _missed(table: str) -> dict[str, str]:
+    """The verdict of each condition whose worst seed misses (or keeps less than the margin)."""
+    verdicts = {name: _verdict(row) for name, row in _worst(table).items()}
+    return {name: verdict for name, verdict in verdicts.items() if "met (" not in verdict}
+
+
 def _courses_met(table: str) -> bool:
     """Every condition of the issue's course met (the ``starts`` schedule left out)."""
-    return all("met (" in _verdict(row) for name, row in _worst(table).items() if name != jt.STARTS)
+    return set(_missed(table)) <= {jt.STARTS}
 
 
 def _drift_per_seed(table: str, condition: str = "nominal") -> dict[str, float]:
@@ -150,9 +156,7 @@ def test_the_committed_joystick_gpu_results_miss_the_two_corners_docs_name():
     (0.1252 over 4 courses, 0.128 over 20) and the mean ΔCoG at μ 0.35 (0.167, 0.162) miss on
     the course; from a stand, every seed stands through one of the ``starts`` commands."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_stand"], "gpu")
-    missed = {
-        name: _verdict(row) for name, row in _worst(table).items() if "met" not in _verdict(row)
-    }
+    missed = _missed(table)
     assert not ok and set(missed) == {
         "latency 40 ms",
         "latency 40 ms, 20 courses",
@@ -205,7 +209,7 @@ def test_the_committed_yaw_weight_results_miss_only_the_drift():
     the drift, which seed 2 misses on the weak and the loaded robot."""
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim51w"], "gpu", margin=0.1)
     worst = _worst(table)
-    missed = {name: _verdict(row) for name, row in worst.items() if "met (" not in _verdict(row)}
+    missed = _missed(table)
     assert not ok and all(v.count("**") == 2 and "stand_drift_m" in v for v in missed.values())
     assert "stand_drift_m 0.0652 > 0.05" in missed["14 kg payload, 20 courses"]
     assert "stand_drift_m 0.0535 > 0.05" in missed["motor strength 0.75"]
@@ -225,7 +229,7 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
     folders = [base, base / "seed1", base / "seed2"]
     table, ok = jt.report(folders, "gpu")
     worst = _worst(table)
-    missed = {name: _verdict(row) for name, row in worst.items() if "met (" not in row}
+    missed = _missed(table)
     assert not ok and set(missed) == {"14 kg payload", "14 kg payload, 20 courses", jt.STARTS}
     assert "start_shortfall 1.02 > 0.5" in missed[jt.STARTS]  # 6 of 7 seeds stand through one
     assert "stand_drift_m 0.0629 > 0.05" in missed["14 kg payload, 20 courses"]
@@ -259,7 +263,7 @@ def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_s
     assert not ok and drift["seed1/2"] == 0.058 and drift["seed1/0"] == 0.050  # 0.0501: over
     assert max(v for k, v in drift.items() if "seed1" not in k) < 0.02
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim_still"], "gpu")
-    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met" not in row}
+    missed = _missed(table)
     assert not ok and set(missed) == {"ground friction 0.35", "ground friction 0.35, 20 courses",
                                       jt.STARTS}  # fmt: skip
     assert "rms_vx 0.1723 > 0.1" in missed["ground friction 0.35"]
@@ -287,7 +291,7 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
         assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
     prog = ROOT / "docs/results/joystick_gpu_aim_prog"
     table, ok = jt.report([prog, prog / "seed1"], "gpu", margin=0.1)
-    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    missed = _missed(table)
     assert not ok and "stand_drift_m 0.0574 > 0.05" in missed["14 kg payload"]
     assert "start_shortfall 0.99 > 0.5" in missed[jt.STARTS]
     assert table.count("| shortfall 0.9") == 5 and "| shortfall 0.46 |" in table
@@ -305,7 +309,7 @@ def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them(
         config = json.loads((folder / "config.json").read_text())
         assert config["loop"]["seed"] == seed and config["env"]["command"]["axis_share"] == 0.2
     table, ok = jt.report(folders, "gpu")
-    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met (" not in row}
+    missed = _missed(table)
     assert not ok and all("stand_drift_m" in v for k, v in missed.items() if k != jt.STARTS)
     assert "stand_drift_m 0.0849 > 0.05" in missed["14 kg payload"]
     conditions = [condition for condition, _ in jt.CONDITIONS if condition != jt.STARTS]
@@ -319,7 +323,7 @@ def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them(
     nine = (base / "targets_nine_seeds.md").read_text()
     assert nine.strip() == jt.report(folders, "gpu", margin=0.1)[0].strip()
     table, ok = jt.report([ROOT / "docs/results/joystick_gpu_aim_axis04"], "gpu")
-    missed = {name: _verdict(row) for name, row in _worst(table).items() if "met" not in row}
+    missed = _missed(table)
     assert not ok and "rms_vy 0.0760 > 0.075" in missed["nominal"]
     assert "stand_drift_m 0.0514 > 0.05" in missed["14 kg payload"]
 
