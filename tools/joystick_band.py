@@ -75,10 +75,11 @@ def read(path: Path) -> dict:
 def report(paths: Sequence[Path], detail: bool = False) -> str:
     """The Markdown table: per file, the speed each direction moves off at; then the worst."""
     rows = [(path, shortfalls(read(path))) for path in paths]
+    columns = range(len(DIRECTIONS))
     lines = ["| result | " + " | ".join(DIRECTIONS) + " |", "|---" * (len(DIRECTIONS) + 1) + "|"]
     for path, table in rows:
-        lines.append(f"| {path} | " + " | ".join(_cell(table.get(d)) for d in range(6)) + " |")
-    worst = [max((t[d] for _, t in rows if t.get(d)), key=_band, default=None) for d in range(6)]
+        lines.append(f"| {path} | " + " | ".join(_cell(table.get(d)) for d in columns) + " |")
+    worst = [max((t[d] for _, t in rows if t.get(d)), key=_band, default=None) for d in columns]
     lines.append("| **worst** | " + " | ".join(_cell(w) for w in worst) + " |")
     if detail:
         lines += ["", "| result | direction | shortfall by speed |", "|---|---|---|"]
