@@ -130,8 +130,10 @@ def joystick_gpu() -> RunConfig:
     penalty at 1.0 (the drift while told to stand), a fifth of the draws along one axis only
     (``axis_share``, the slow commands of one axis), the yaw-tracking weight at 1.0 and the CoG
     term aimed 0.1″ below the standing height (``cog_aim_in``; docs/joystick.md "Aiming the CoG
-    term lower"): three seeds in 8 min 39 s on one H100 (docs/joystick.md "The progress term and the
-    axis share")."""
+    term lower"), and the learning rate falling linearly from 3e-4 to 0 (``lr_schedule``: with a
+    constant rate two seeds of nine crept past the drift bound in the last updates;
+    docs/joystick.md "The linear learning-rate schedule"): three seeds in 8 min 28 s on one H100,
+    compile included."""
     config = gpu()
     base = dataclasses.replace(
         config.env, reward=dataclasses.replace(config.env.reward, cog_aim_in=-0.1)
@@ -139,7 +141,7 @@ def joystick_gpu() -> RunConfig:
     env = joystick_env(
         base, zero_share=0.3, standing_weight=1.0, axis_share=0.2, angular_weight=1.0
     )
-    ppo = dataclasses.replace(config.ppo, total_steps=49_152_000)
+    ppo = dataclasses.replace(config.ppo, total_steps=49_152_000, lr_schedule="linear")
     return dataclasses.replace(config, env=env, ppo=ppo)
 
 

@@ -35,6 +35,10 @@ def test_paper_preset_is_the_papers_protocol():
     jg = preset("joystick-gpu").ppo
     assert (c.std_max, c.std_max_final, j.std_max_final, g.std_max_final) == (0.4, 0.1, 0.1, 0.1)
     assert (jg.num_envs, jg.std_max_final, jg.total_steps) == (4096, 0.1, 49_152_000)
+    # the learning rate falls to 0 only in joystick-gpu (docs/joystick.md "The linear learning-rate
+    # schedule"); the paper's and every other preset's stays constant.
+    assert jg.lr_schedule == "linear" and p.lr_schedule == c.lr_schedule == "constant"
+    assert j.lr_schedule == g.lr_schedule == "constant"
     assert j.total_steps == 2_519_040
 
 

@@ -2,6 +2,7 @@
 tools/joystick_eval.sh writes for it; no simulation: hand-made summaries, the committed result
 files, and the eval script run with a stand-in for Python."""
 
+import csv
 import gzip
 import json
 import os
@@ -14,7 +15,9 @@ sys.path.insert(0, str(ROOT / "tools"))
 import joystick_band as jb  # noqa: E402
 import joystick_targets as jt  # noqa: E402
 
+from quadjax.config import load_json  # noqa: E402
 from quadjax.deploy import joystick  # noqa: E402
+from quadjax.presets import preset  # noqa: E402
 
 GOOD = {"episodes": 2, "falls": 0, "rms_vx": 0.05, "rms_vy": 0.04, "rms_wz": 0.07,
         "stand_drift_m": 0.02, "cog_dev_in": 0.10}  # fmt: skip
@@ -347,6 +350,50 @@ def test_the_committed_earlier_checkpoints_stand_within_the_bound_on_every_seed(
     assert {k for k, v in drift.items() if v[2] > 0.05} == {("seed1", 2), ("seed2", 2)}
     creeping = [v for k, v in drift.items() if k in {("seed1", 2), ("seed2", 2)}]
     assert all(v[1] < 0.033 and v[2] > 0.067 for v in creeping)  # 550: ≤ 0.032 m; the end: ≥ 0.068
+
+
+def _last_kl(curve: Path, iterations: int = 100) -> float:
+    """A curve.csv's KL per iteration, averaged over its seeds and last ``iterations`` rows."""
+    rows = list(csv.DictReader(curve.open()))[-iterations:]
+    values = [float(v) for row in rows for k, v in row.items() if k.startswith("kl_s")]
+    return sum(values) / len(values)
+
+
+def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on_nine_seeds():
+    """docs/joystick.md "The linear learning-rate schedule": the preset as it now is (the learning
+    rate falling to 0) over nine seeds meets every bound of the course, the drift while standing
+    ≤ 0.046 m on every condition (a constant rate: 0.085 m); the least spare is ΔCoG on the weak
+    robot (7 %) and the drift at μ 0.35 (9 %), one seed's hip reaches its torque limit under 14
+    kg (p99 0.99), and five of nine fall more than half short of a command from a stand (a
+    constant rate: four). The
+    last updates are small: KL per iteration 0.006 against the constant rate's 0.036."""
+    base = ROOT / "docs/results/joystick_gpu_lr_linear"
+    folders = [base, base / "seed1", base / "seed2"]
+    for folder, seed in zip(folders, (0, 1, 2), strict=True):
+        config = load_json(folder / "config.json")
+        assert config.loop.seed == seed and config.ppo.lr_schedule == "linear"
+        assert (config.env, config.ppo) == (preset("joystick-gpu").env, preset("joystick-gpu").ppo)
+    table, ok = jt.report(folders, "gpu")
+    assert not ok and _courses_met(table)
+    conditions = [condition for condition, _ in jt.CONDITIONS if condition != jt.STARTS]
+    drifts = [d for c in conditions for d in _drift_per_seed(table, c).values()]
+    assert len(drifts) == 9 * len(conditions) and max(drifts) == 0.046
+    table, ok = jt.report(folders, "gpu", margin=0.1)
+    missed = _missed(table)
+    assert set(missed) == {"motor strength 0.75", "ground friction 0.35", jt.STARTS}
+    assert "cog_dev_in 0.1388: 7% spare" in missed["motor strength 0.75"]
+    assert "stand_drift_m 0.0455: 9% spare" in missed["ground friction 0.35"]
+    worst = _worst(table)
+    assert worst["14 kg payload, 20 courses"].split(" | ")[8] == "0.99"  # p99 |τ| / limit
+    hot = [line for line in table.splitlines() if line.split(" | ")[8:9] == ["0.99"]]
+    assert {line.split(" | ")[1] for line in hot if "worst" not in line} == {"seed1/0"}
+    shortfalls = [float(line.split("| shortfall ")[1].split(" ")[0])
+                  for line in table.splitlines() if "| shortfall " in line]  # fmt: skip
+    assert len(shortfalls) == 9 and sum(v > 0.5 for v in shortfalls) == 5
+    assert (base / "targets_nine_seeds.md").read_text().strip() == table.strip()
+    constant = ROOT / "docs/results/joystick_gpu_aim_axis"
+    assert all(_last_kl(folder / "curve.csv") < 0.007 for folder in folders)
+    assert all(_last_kl(f / "curve.csv") > 0.035 for f in (constant, constant / "seed1"))
 
 
 def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
