@@ -288,7 +288,8 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
     assert max(float(row.split(" | ")[6]) for row in worst.values()) == 0.030  # the drift, m
     assert not ok and "start_shortfall 1.00 > 0.5" in worst[jt.STARTS]
     assert "| shortfall 0.36 |" in table and "| shortfall 0.99 |" in table
-    # docs/joystick.md names seed 0 for users: every condition with 25 % to spare, starts too.
+    # seed 0, the policy named for users before the linear schedule: every condition with 25 % to
+    # spare, starts too.
     for condition, pattern in jt.CONDITIONS:
         rows = [row for row in jt.read_condition([base], pattern) if row[0] == 0]
         assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
@@ -391,6 +392,15 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
                   for line in table.splitlines() if "| shortfall " in line]  # fmt: skip
     assert len(shortfalls) == 9 and sum(v > 0.5 for v in shortfalls) == 5
     assert (base / "targets_nine_seeds.md").read_text().strip() == table.strip()
+    # the policy README.md and docs/joystick.md name for users, seed 1 of ``--seed 1``: every
+    # condition with 25 % to spare, starts too, and its worst joint ≤ 0.77 of the limit (p99).
+    named = "docs/results/joystick_gpu_lr_linear/seed1/policy_seed1.npz"
+    assert (ROOT / named).is_file() and named in (ROOT / "README.md").read_text()
+    assert named in (ROOT / "docs/joystick.md").read_text().replace("\n", " ")
+    for condition, pattern in jt.CONDITIONS:
+        rows = [row for row in jt.read_condition([base / "seed1"], pattern) if row[0] == 1]
+        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
+        assert rows[0][1]["torque_p99_max"] < 0.775, condition
     constant = ROOT / "docs/results/joystick_gpu_aim_axis"
     assert all(_last_kl(folder / "curve.csv") < 0.007 for folder in folders)
     assert all(_last_kl(f / "curve.csv") > 0.035 for f in (constant, constant / "seed1"))
