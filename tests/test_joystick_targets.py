@@ -401,6 +401,17 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
         rows = [row for row in jt.read_condition([base / "seed1"], pattern) if row[0] == 1]
         assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
         assert rows[0][1]["torque_p99_max"] < 0.775, condition
+    # docs/joystick.md's table per seed is these files' figures
+    docs = (ROOT / "docs/joystick.md").read_text()
+    conditions = dict(jt.CONDITIONS)
+    for folder, run in zip(folders, ("seeds 0–2", "`--seed 1`", "`--seed 2`"), strict=True):
+        for seed in range(3):
+            for physics in ("nominal", "Table 2"):
+                s = [r for r in jt.read_condition([folder], conditions[physics]) if r[0] == seed]
+                s = s[0][1]
+                figures = [f"{s[k]:.3f}" for k in jt.ERRORS]
+                row = f"| {run}, {seed} | {physics} | {s['falls']} / {s['episodes']} | "
+                assert row + " | ".join(figures) + f" | {s['torque_p99_max']:.2f} | " in docs, row
     constant = ROOT / "docs/results/joystick_gpu_aim_axis"
     assert all(_last_kl(folder / "curve.csv") < 0.007 for folder in folders)
     assert all(_last_kl(f / "curve.csv") > 0.035 for f in (constant, constant / "seed1"))
