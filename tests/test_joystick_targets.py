@@ -275,7 +275,8 @@ def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_s
 
 def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course():
     """docs/joystick.md "The progress term and the axis share": the ``joystick-gpu`` preset's
-    three seeds (the axis share 0.2 beside the standing penalty at 1.0) keep ≥ 21 % of every
+    three seeds before the linear learning-rate schedule (the axis share 0.2 beside the standing
+    penalty at 1.0) keep ≥ 21 % of every
     bound of the course, the drift ≤ 0.030 m everywhere; from a stand seed 0 moves off for every
     command and seeds 1–2 stand through one or two slow ones. The progress term instead, six
     seeds: the drift past its bound on the weak and the loaded robot, five stand through one."""
@@ -302,11 +303,11 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
 
 
 def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them():
-    """docs/joystick.md "The preset's next six seeds, and the axis share at 0.4": over the preset's
-    nine seeds every bound of the course holds but the drift while standing, which two seeds
-    miss (seed 2 of ``--seed 1`` and of ``--seed 2``); from a stand four of nine fall more than
-    half short of a slow command. The axis share at 0.4 misses v_y on the nominal course and the
-    loaded drift."""
+    """docs/joystick.md "The preset's next six seeds, and the axis share at 0.4": over the nine
+    seeds of the preset before the linear learning-rate schedule every bound of the course holds
+    but the drift while standing, which two seeds miss (seed 2 of ``--seed 1`` and of ``--seed
+    2``); from a stand four of nine fall more than half short of a slow command. The axis share at
+    0.4 misses v_y on the nominal course and the loaded drift."""
     base = ROOT / "docs/results/joystick_gpu_aim_axis"
     folders = [base, base / "seed1", base / "seed2"]
     for folder, seed in zip(folders, (0, 1, 2), strict=True):
