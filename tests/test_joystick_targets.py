@@ -3,6 +3,7 @@ tools/joystick_eval.sh writes for it; no simulation: hand-made summaries, the co
 files, and the eval script run with a stand-in for Python."""
 
 import csv
+import dataclasses
 import gzip
 import json
 import os
@@ -416,6 +417,27 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
     constant = ROOT / "docs/results/joystick_gpu_aim_axis"
     assert all(_last_kl(folder / "curve.csv") < 0.007 for folder in folders)
     assert all(_last_kl(f / "curve.csv") > 0.035 for f in (constant, constant / "seed1"))
+
+
+def test_the_committed_cpu_linear_schedule_results_miss_three_cpu_bounds():
+    """docs/joystick.md "The linear schedule on the CPU preset (not adopted)": on ``joystick``
+    (2.5 M steps) the schedule leaves the policy less trained: v_x, ω_z and the drift past their
+    CPU bounds on the nominal course, the drift more than three times the constant rate's."""
+    lin, constant = (
+        ROOT / "docs/results/joystick_cpu_lr_linear",
+        ROOT / "docs/results/joystick_cpu_starts",
+    )
+    config = load_json(lin / "config.json")
+    assert config.ppo.lr_schedule == "linear" and config.loop.num_seeds == 2
+    assert (config.env, dataclasses.replace(config.ppo, lr_schedule="constant")) == (
+        preset("joystick").env, preset("joystick").ppo)  # fmt: skip
+    table, ok = jt.report([lin], "cpu")
+    missed = _missed(table)
+    assert not ok and "rms_vx 0.2938 > 0.2" in missed["nominal"]
+    assert "rms_wz 0.3490 > 0.25" in missed["nominal"] and "falls 1" in missed[jt.STARTS]
+    base = jt.report([constant], "cpu")[0]
+    assert max(_drift_per_seed(table).values()) > 3 * max(_drift_per_seed(base).values())
+    assert (lin / "targets.md").read_text().strip() == table.strip()
 
 
 def test_the_cpu_preset_trained_afresh_equals_its_committed_seeds_and_misses_the_starts():
