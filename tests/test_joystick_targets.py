@@ -277,10 +277,10 @@ def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_s
 def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course():
     """docs/joystick.md "The progress term and the axis share": the ``joystick-gpu`` preset's
     three seeds before the linear learning-rate schedule (the axis share 0.2 beside the standing
-    penalty at 1.0) keep ≥ 21 % of every
-    bound of the course, the drift ≤ 0.030 m everywhere; from a stand seed 0 moves off for every
-    command and seeds 1–2 stand through one or two slow ones. The progress term instead, six
-    seeds: the drift past its bound on the weak and the loaded robot, five stand through one."""
+    penalty at 1.0) keep ≥ 21 % of every bound of the course, the drift ≤ 0.030 m everywhere; from
+    a stand seed 0 moves off for every command and seeds 1–2 stand through one or two slow ones.
+    The progress term instead, six seeds: the drift past its bound on the weak and the loaded
+    robot, five stand through one."""
     base = ROOT / "docs/results/joystick_gpu_aim_axis"
     assert json.loads((base / "config.json").read_text())["env"]["command"]["axis_share"] == 0.2
     table, ok = jt.report([base], "gpu", margin=0.1)
@@ -368,8 +368,8 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
     ≤ 0.046 m on every condition (a constant rate: 0.085 m); the least spare is ΔCoG on the weak
     robot (7 %) and the drift at μ 0.35 (9 %), one seed's hip reaches its torque limit under 14
     kg (p99 0.99), and five of nine fall more than half short of a command from a stand (a
-    constant rate: four). The
-    last updates are small: KL per iteration 0.006 against the constant rate's 0.036."""
+    constant rate: four). The last updates are small: KL per iteration 0.006 against the constant
+    rate's 0.036."""
     base = ROOT / "docs/results/joystick_gpu_lr_linear"
     folders = [base, base / "seed1", base / "seed2"]
     for folder, seed in zip(folders, (0, 1, 2), strict=True):
