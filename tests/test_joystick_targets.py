@@ -2,7 +2,6 @@
 tools/joystick_eval.sh writes for it; no simulation: hand-made summaries, the committed result
 files, and the eval script run with a stand-in for Python."""
 
-import csv
 import dataclasses
 import gzip
 import json
@@ -13,6 +12,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
+import curves  # noqa: E402
 import joystick_band as jb  # noqa: E402
 import joystick_targets as jt  # noqa: E402
 
@@ -60,6 +60,20 @@ def _drift_per_seed(table: str, condition: str = "nominal") -> dict[str, float]:
     """A condition's drift while standing, by seed (the worst row left out)."""
     rows = (line.split(" | ") for line in table.splitlines() if line.startswith(f"| {condition} |"))
     return {cells[1]: float(cells[6]) for cells in rows if "worst" not in cells[1]}
+
+
+def _shortfalls(table: str) -> list[float]:
+    """Each seed's ``starts`` shortfall, in the table's order."""
+    rows = (line for line in table.splitlines() if "| shortfall " in line)
+    return [float(line.split("| shortfall ")[1].split(" ")[0]) for line in rows]
+
+
+def _each_condition(folder: Path, seed: int):
+    """Each condition and its rows of one seed of ``folder`` (which must have them)."""
+    for condition, pattern in jt.CONDITIONS:
+        rows = [row for row in jt.read_condition([folder], pattern) if row[0] == seed]
+        assert rows, condition
+        yield condition, rows
 
 
 def test_the_worst_seed_is_judged_against_the_bounds(tmp_path, capsys):
@@ -245,9 +259,8 @@ def test_the_committed_standing_penalty_results_miss_only_the_loaded_drift():
     assert _courses_met(jt.report([base / "seed1"], "gpu", margin=0.2)[0])
     assert "rms_wz" not in "".join(missed.values())  # ω_z at 40 ms: 0.099, 21 % inside
     # docs/joystick.md names seed 0 for users: every condition with 10 % to spare, starts too.
-    for condition, pattern in jt.CONDITIONS:
-        rows = [row for row in jt.read_condition([base], pattern) if row[0] == 0]
-        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.1)[1], condition
+    for condition, rows in _each_condition(base, 0):
+        assert not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.1)[1], condition
 
 
 def test_the_committed_standing_penalty_at_2_results_meet_every_bound_on_three_seeds_only():
@@ -292,9 +305,8 @@ def test_the_committed_preset_results_keep_a_fifth_of_every_bound_of_the_course(
     assert "| shortfall 0.36 |" in table and "| shortfall 0.99 |" in table
     # seed 0, the policy named for users before the linear schedule: every condition with 25 % to
     # spare, starts too.
-    for condition, pattern in jt.CONDITIONS:
-        rows = [row for row in jt.read_condition([base], pattern) if row[0] == 0]
-        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
+    for condition, rows in _each_condition(base, 0):
+        assert not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
     prog = ROOT / "docs/results/joystick_gpu_aim_prog"
     table, ok = jt.report([prog, prog / "seed1"], "gpu", margin=0.1)
     missed = _missed(table)
@@ -322,8 +334,7 @@ def test_the_committed_next_six_preset_seeds_miss_only_the_drift_on_two_of_them(
     drifts = [_drift_per_seed(table, condition) for condition in conditions]
     over = {seed for d in drifts for seed, drift in d.items() if drift > 0.05}
     assert over == {"seed1/2", "seed2/2"}
-    shortfalls = [float(line.split("| shortfall ")[1].split(" ")[0])
-                  for line in table.splitlines() if "| shortfall " in line]  # fmt: skip
+    shortfalls = _shortfalls(table)
     assert len(shortfalls) == 9 and sum(v > 0.5 for v in shortfalls) == 4
     # the nine-seed table committed beside them is this one, at 10 % margin
     nine = (base / "targets_nine_seeds.md").read_text()
@@ -357,9 +368,7 @@ def test_the_committed_earlier_checkpoints_stand_within_the_bound_on_every_seed(
 
 def _last_kl(curve: Path, iterations: int = 100) -> float:
     """A curve.csv's KL per iteration, averaged over its seeds and last ``iterations`` rows."""
-    rows = list(csv.DictReader(curve.open()))[-iterations:]
-    values = [float(v) for row in rows for k, v in row.items() if k.startswith("kl_s")]
-    return sum(values) / len(values)
+    return float(curves.load(curve).values["kl"][:, -iterations:].mean())
 
 
 def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on_nine_seeds():
@@ -390,8 +399,7 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
     assert worst["14 kg payload, 20 courses"].split(" | ")[8] == "0.99"  # p99 |τ| / limit
     hot = [line for line in table.splitlines() if line.split(" | ")[8:9] == ["0.99"]]
     assert {line.split(" | ")[1] for line in hot if "worst" not in line} == {"seed1/0"}
-    shortfalls = [float(line.split("| shortfall ")[1].split(" ")[0])
-                  for line in table.splitlines() if "| shortfall " in line]  # fmt: skip
+    shortfalls = _shortfalls(table)
     assert len(shortfalls) == 9 and sum(v > 0.5 for v in shortfalls) == 5
     assert (base / "targets_nine_seeds.md").read_text().strip() == table.strip()
     # the policy README.md and docs/joystick.md name for users, seed 1 of ``--seed 1``: every
@@ -399,18 +407,17 @@ def test_the_committed_linear_schedule_results_meet_every_bound_of_the_course_on
     named = "docs/results/joystick_gpu_lr_linear/seed1/policy_seed1.npz"
     assert (ROOT / named).is_file() and named in (ROOT / "README.md").read_text()
     assert named in (ROOT / "docs/joystick.md").read_text().replace("\n", " ")
-    for condition, pattern in jt.CONDITIONS:
-        rows = [row for row in jt.read_condition([base / "seed1"], pattern) if row[0] == 1]
-        assert rows and not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
+    for condition, rows in _each_condition(base / "seed1", 1):
+        assert not jt.judge(rows, jt.BOUNDS["gpu"], condition, 0.25)[1], condition
         assert rows[0][1]["torque_p99_max"] < 0.775, condition
     # docs/joystick.md's table per seed is these files' figures
     docs = (ROOT / "docs/joystick.md").read_text()
     conditions = dict(jt.CONDITIONS)
     for folder, run in zip(folders, ("seeds 0–2", "`--seed 1`", "`--seed 2`"), strict=True):
-        for seed in range(3):
-            for physics in ("nominal", "Table 2"):
-                s = [r for r in jt.read_condition([folder], conditions[physics]) if r[0] == seed]
-                s = s[0][1]
+        for physics in ("nominal", "Table 2"):
+            rows = jt.read_condition([folder], conditions[physics])
+            assert [seed for seed, _ in rows] == [0, 1, 2]
+            for seed, s in rows:
                 figures = [f"{s[k]:.3f}" for k in jt.ERRORS]
                 row = f"| {run}, {seed} | {physics} | {s['falls']} / {s['episodes']} | "
                 assert row + " | ".join(figures) + f" | {s['torque_p99_max']:.2f} | " in docs, row
